@@ -21,6 +21,13 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [ray]           Intersection, Ray (and IntersectionEx, RayEx for double precision)
     [layout.base]   BVHBase: what every layout shares (costs, bounds, context, last error)
     [layout.bvh]    BVH: the canonical binary BVH (32-byte node) every builder produces
+    [layout.verbose] BVH_Verbose: binary BVH with parent pointers, for the optimizer and leaf ops
+    [layout.mbvh]   MBVH<M>: M-wide tree collapsed from a BVH; every wide layout converts from it
+    [layout.soa]    BVH_SoA: binary BVH with both child boxes in SIMD-friendly SoA form
+    [layout.bvh4cpu] BVH4_CPU: 4-wide SSE traversal layout with SoA triangle leaves
+    [layout.bvh8cpu] BVH8_CPU: 8-wide AVX2 traversal layout with SoA triangle leaves
+    [layout.double] BVH_Double: double-precision BVH for RayEx
+    [layout.gpu]    BVH_GPU, BVH4_GPU, BVH8_CWBVH: the layouts the OpenCL kernels trace
     ---- implementation (after the include guard, only with TINYBVH_IMPLEMENTATION) ----
     [impl.math]     Ray constructors
     [impl.memory]   aligned allocation, error reporting, copy/move of BVH
@@ -28,9 +35,20 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [build.input]   one build-input description behind every public Build overload; fragments
     [build.binned]  the shared top-down loop with its split choosers: binned SAH (Build), midpoint
                     (BuildQuick); deterministic whatever the thread count; depth bounded
+    [build.avx]     BuildAVX: the binned builder with AVX2 binning
+    [build.sweep]   full-sweep SAH over sorted centroids (the quality baseline)
+    [build.sbvh]    BuildHQ: spatial splits (SBVH, Stich et al. 2009)
+    [refit]         Refit: bottom-up bounds update
+    [optimize]      BVH_Verbose, Optimize (reinsertion, Bittner et al. 2013), leaf operations
+    [convert.wide]  MBVH collapse and the CPU wide layouts' converters
+    [convert.gpu]   converters into the GPU layouts
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit
-    [stats]         SAHCost, NodeCount, LeafCount, PrimCount, Validate
+    [trav.packet]   BVH::Intersect256Rays
+    [trav.wide]     traversal of BVH_SoA, BVH4_CPU, BVH8_CPU, BVH_Double
+    [trav.gpu]      CPU reference traversal of the GPU layouts (mirrors the kernels)
+    [stats]         SAHCost, EPOCost, NodeCount, LeafCount, PrimCount, Validate
+    [io]            Save / Load: the versioned binary file format
 
 ==== Configuration (define before including; "ABI" = must be the same in every translation unit) ====
 
@@ -414,7 +432,13 @@ struct RayEx
 class BVHBase
 {
 public:
-	enum BVHLayout { LAYOUT_UNDEFINED = 0, LAYOUT_BVH = 1 };
+	/// Fixed numbers: they are written into Save files.
+	enum BVHLayout
+	{
+		LAYOUT_UNDEFINED = 0, LAYOUT_BVH = 1, LAYOUT_BVH_VERBOSE = 2, LAYOUT_BVH_DOUBLE = 3, LAYOUT_BVH_SOA = 4,
+		LAYOUT_MBVH = 5, LAYOUT_BVH4_CPU = 6, LAYOUT_BVH8_CPU = 7, LAYOUT_BVH_GPU = 8, LAYOUT_BVH4_GPU = 9,
+		LAYOUT_CWBVH = 10
+	};
 	BVHBase( BVHContext ctx = {} ) : context( ctx ) { lastError[0] = 0; }
 	/// The message of the most recent failure of this object, "" if there was none.
 	const char* LastError() const { return lastError; }
@@ -488,6 +512,9 @@ public:
 	int32_t Intersect( Ray& ray ) const;
 	/// True if any primitive is hit at 0 < t < ray.hit.t.
 	bool IsOccluded( const Ray& ray ) const;
+	/// 256 rays sharing one origin, ordered as 4x4 pixels of 4x4 samples: ray (py*4+px)*16 + sy*4+sx.
+	/// Same hits as 256 Intersect calls ([trav.packet]).
+	void Intersect256Rays( Ray* first ) const;
 
 	/// SAH cost of the subtree at nodeIdx: c_trav per interior node and c_int per primitive, each
 	/// weighted by its node's surface area divided by the area of nodeIdx (the root for nodeIdx 0).
@@ -521,6 +548,20 @@ private:
 	void CopySettings( const BVH& other );
 	bool Reserve( uint32_t prims );
 };
+
+// ==== [layout.verbose] =============================================================================
+
+// ==== [layout.mbvh] ================================================================================
+
+// ==== [layout.soa] =================================================================================
+
+// ==== [layout.bvh4cpu] =============================================================================
+
+// ==== [layout.bvh8cpu] =============================================================================
+
+// ==== [layout.double] ==============================================================================
+
+// ==== [layout.gpu] =================================================================================
 
 } // namespace tinybvh
 
@@ -1223,6 +1264,20 @@ void BVH::BuildQuick( const bvhvec4slice& vertices )
 	detail::Builder::Build( *this, in, true );
 }
 
+// ==== [build.avx] ==================================================================================
+
+// ==== [build.sweep] ================================================================================
+
+// ==== [build.sbvh] =================================================================================
+
+// ==== [refit] ======================================================================================
+
+// ==== [optimize] ===================================================================================
+
+// ==== [convert.wide] ===============================================================================
+
+// ==== [convert.gpu] ================================================================================
+
 namespace detail {
 
 // ==== [trav.common] ================================================================================
@@ -1490,6 +1545,12 @@ bool BVH::IsOccluded( const Ray& ray ) const
 	return found;
 }
 
+// ==== [trav.packet] ================================================================================
+
+// ==== [trav.wide] ==================================================================================
+
+// ==== [trav.gpu] ===================================================================================
+
 // ==== [stats] ======================================================================================
 
 float BVH::SAHCost( uint32_t nodeIdx ) const
@@ -1623,6 +1684,8 @@ bool BVH::Validate( std::string* reason ) const
 	context.free( seen, context.userdata );
 	return ok ? true : fail( msg );
 }
+
+// ==== [io] =========================================================================================
 
 } // namespace tinybvh
 
