@@ -45,7 +45,9 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit
     [trav.packet]   BVH::Intersect256Rays
-    [trav.wide]     traversal of BVH_SoA, BVH4_CPU, BVH8_CPU, BVH_Double
+    [trav.soa]      BVH_SoA::Intersect / IsOccluded
+    [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
+    [trav.wide]     MBVH, BVH4_CPU and BVH8_CPU traversal
     [trav.gpu]      CPU reference traversal of the GPU layouts (mirrors the kernels)
     [stats]         SAHCost, EPOCost, NodeCount, LeafCount, PrimCount, Validate
     [io]            Save / Load: the versioned binary file format
@@ -1546,6 +1548,10 @@ bool BVH::IsOccluded( const Ray& ray ) const
 }
 
 // ==== [trav.packet] ================================================================================
+
+// ==== [trav.soa] ===================================================================================
+
+// ==== [trav.double] ================================================================================
 
 // ==== [trav.wide] ==================================================================================
 
