@@ -79,8 +79,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     Defined by this header: TINY_BVH_VERSION_MAJOR/MINOR/SUB, TINYBVH_FILE_VERSION (on-disk format of
     Save/Load, independent of the library version), TINYBVH_MAX_DEPTH (64: no builder makes a deeper
     tree, so a 64-entry traversal stack never overflows), TINYBVH_IMPLEMENTATION_DONE (guards against
-    a second copy of the implementation), the defaults of the macros above, and two internal ones that
-    are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE.
+    a second copy of the implementation), the defaults of the macros above, and internal ones that
+    are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE, TINYBVH_AVX2.
 
 ==== Behaviour on odd input (the contract the tests hold us to) ======================================
 
@@ -107,6 +107,9 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH::BuildQuick(verts, triCount) midpoint splits: fastest build, lower quality
     BVH::Intersect(ray)              closest hit into ray.hit; returns the number of nodes visited
     BVH::IsOccluded(ray)             any hit with 0 < t < ray.hit.t
+    BVH::Intersect256Rays(rays)      256 rays, one origin, (py*4+px)*16 + sy*4+sx order: packet traversal
+    BVH_SoA::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Refit / Optimize / Save / Load
+    BVH_Double::Build(dbl3 verts, n) / Build(getAABB dbl, n) / Intersect(RayEx) / IsOccluded(RayEx) / Validate
     BVH::SAHCost(node)  NodeCount()  LeafCount()  PrimCount(node)  Validate(&why)
     BVHBase::LastError()             the message of the last failure of this object ("" if none)
 */
@@ -461,6 +464,10 @@ protected:
 // ==== [layout.bvh] =================================================================================
 
 namespace detail { struct Builder; }  // the build machinery ([build.binned]); reads BVH's internals
+namespace detail { struct Maintenance; }  // refit, leaf operations, conversions, Save/Load ([refit] .. [io])
+class BVH_Verbose;
+/// Optimize progress: called after every round with the SAH so far; return false to stop early.
+typedef bool ( *OptimizeProgress )( uint32_t round, uint32_t rounds, float sah, void* userdata );
 
 /// The canonical binary BVH: every builder produces it, every other layout converts from it.
 /// Nodes: root at index 0; the two children of an interior node sit side by side at leftFirst and
@@ -508,6 +515,26 @@ public:
 	/// Midpoint splits on the longest centroid axis: the fastest build, for short-lived trees.
 	void BuildQuick( const bvhvec4* vertices, uint32_t primCount );
 	void BuildQuick( const bvhvec4slice& vertices );
+	/// Build with AVX2 binning over 32-byte fragment records ([build.avx]): the same tree as Build
+	/// (same bins, same splits), faster. Vertices must be 16-byte aligned with a stride that is a
+	/// multiple of 16; otherwise it fails (LastError) and leaves an empty tree. Compiled without AVX2
+	/// (no __AVX2__, or TINYBVH_NO_SIMD) it is Build, after the same alignment check.
+	void BuildAVX( const bvhvec4* vertices, uint32_t primCount );
+	void BuildAVX( const bvhvec4slice& vertices );
+#ifndef NO_INDEXED_GEOMETRY
+	void BuildAVX( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount );
+	void BuildAVX( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount );
+#endif
+	/// SBVH (Stich, Friedrich, Dietrich 2009, "Spatial Splits in Bounding Volume Hierarchies"),
+	/// [build.sbvh]: object and spatial splits with hqbvhbins bins, reference unsplitting, at most
+	/// (1 + hqSlack) x primitives references. A triangle may sit in several leaves (idxCount can exceed
+	/// triCount; leaf boxes bound the clipped parts), so the tree is not refittable (refittable = false).
+	void BuildHQ( const bvhvec4* vertices, uint32_t primCount );
+	void BuildHQ( const bvhvec4slice& vertices );
+#ifndef NO_INDEXED_GEOMETRY
+	void BuildHQ( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount );
+	void BuildHQ( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount );
+#endif
 
 	/// Closest hit: updates ray.hit when a primitive is hit at 0 < t < ray.hit.t. Returns the number
 	/// of nodes visited (a traversal cost figure). Thread-safe: many threads may trace one BVH.
@@ -527,6 +554,38 @@ public:
 	/// Checks the tree: every primitive in the tree referenced exactly once, child boxes inside their
 	/// parent, leaf boxes around their triangles, depth <= TINYBVH_MAX_DEPTH. False with a reason.
 	bool Validate( std::string* reason = nullptr ) const;
+	/// End-point overlap (Aila, Karras, Laine 2013): per node, the triangle area outside its subtree
+	/// that lies inside its box, weighted like SAH and divided by the total triangle area. Triangles
+	/// only (0 for custom geometry); O(n log n)-ish, for measurements, not per frame.
+	float EPOCost() const;
+
+	/// Bottom-up bounds update after the vertices moved (same triangles, same order; plain, indexed
+	/// or custom geometry), in one reverse pass over the depth-first node array ([refit]). Refuses
+	/// (false, LastError) when refittable is false (BuildHQ, TLAS) and when the node array has holes or
+	/// is not parent-before-child (only hand-edited trees: call Compact first). Unusable primitives
+	/// (NaN vertices) keep their place but add nothing to the boxes; it then returns false: rebuild.
+	bool Refit();
+	/// Insertion-based optimisation (Bittner, Hapala, Havran 2013) through a BVH_Verbose and back,
+	/// then CombineLeafs(); the result replaces the tree only if its SAHCost() is lower. See
+	/// BVH_Verbose::Optimize for the arguments. samurai_monastry: SAH 31.6 -> 25.7 in ~0.2 s.
+	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
+	/// Collapses every subtree that costs no less (SAH) than one leaf of at most maxPrims primitives.
+	bool CombineLeafs( uint32_t maxPrims = 16 );
+	/// Splits leaves of more than maxPrims primitives (object median on the longest axis).
+	bool SplitLeafs( uint32_t maxPrims = 1 );
+	/// Repacks nodes and indices depth first, children after parents, no holes (what builders make).
+	bool Compact();
+	/// The canonical layout (pairs at leftFirst, node 1 unused, depth first) from a verbose tree.
+	bool ConvertFrom( const BVH_Verbose& original );
+	/// Writes the tree to a file (format: [io]). False with LastError on failure or custom geometry.
+	bool Save( const char* fileName ) const;
+	/// Reads a file written by Save for exactly these vertices (and indices): checks magic, format
+	/// version, layout, counts, checksums, a fingerprint of the vertices and the tree itself. On any
+	/// mismatch: false, LastError says why, and the BVH is left empty and usable.
+	bool Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount );
+#ifndef NO_INDEXED_GEOMETRY
+	bool Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount );
+#endif
 
 	// Data that users read. Owned by the BVH except verts / vertIdx (yours, borrowed).
 	bvhvec4slice verts;                      // triangle vertices (empty for custom geometry)
@@ -536,13 +595,18 @@ public:
 	Fragment* fragment = nullptr;            // per-primitive boxes from the last build
 	uint32_t usedNodes = 0;                  // node slots in use (node 1 counts; see above)
 	uint32_t allocatedNodes = 0;
-	uint32_t hqbvhbins = HQBVHBINS;          // bins for BuildHQ
+	uint32_t hqbvhbins = HQBVHBINS;          // bins for BuildHQ (2..128)
+	bool hqHalfBins = false;                 // BuildHQ: odd levels use hqbvhbins + 1 bins ("half bin counts")
+	float hqSlack = 0.5f;                    // BuildHQ: spatial splits add at most hqSlack x primitives references (0..4)
+	bool useFullSweep = false;               // Build: exact full-sweep SAH over sorted centroids ([build.sweep])
+	bool refittable = true;                  // false after BuildHQ: leaves hold clipped parts; Refit refuses
 	bool (*customIntersect)( Ray&, const unsigned ) = nullptr;
 	bool (*customIsOccluded)( const Ray&, const unsigned ) = nullptr;
 	void ( *customGetAABB )( const unsigned, bvhvec3&, bvhvec3& ) = nullptr;
 
 private:
 	friend struct detail::Builder;
+	friend struct detail::Maintenance;
 	uint32_t allocatedPrims = 0;             // capacity of primIdx / fragment
 	BVHNode* scratchNode = nullptr;          // build-time node slots (2 per primitive); freed after the build
 	void Release();
@@ -553,17 +617,502 @@ private:
 
 // ==== [layout.verbose] =============================================================================
 
+/// Binary BVH with parent pointers and free node slots: the working form of the optimizer and of
+/// leaf operations, where subtrees move. Not for tracing; convert back with BVH::ConvertFrom.
+/// Root at index 0; a node's children can sit anywhere (no pair rule).
+class BVH_Verbose : public BVHBase
+{
+public:
+	/// 48 bytes. Bounds sit at the same offsets as in BVH::BVHNode (0 and 16). Interior when
+	/// triCount == 0 (children left, right), else a leaf over primIdx[firstTri .. firstTri + triCount).
+	/// height: edges to the deepest leaf below (the optimizer keeps trees within TINYBVH_MAX_DEPTH).
+	struct BVHNode
+	{
+		bvhvec3 aabbMin; uint32_t left;
+		bvhvec3 aabbMax; uint32_t right;
+		uint32_t triCount, firstTri, parent, height;
+		bool isLeaf() const { return triCount > 0; }
+	};
+	BVH_Verbose( BVHContext ctx = {} ) : BVHBase( ctx ) { layout = LAYOUT_BVH_VERBOSE; }
+	BVH_Verbose( const BVH_Verbose& ) = delete;
+	BVH_Verbose& operator=( const BVH_Verbose& ) = delete;
+	~BVH_Verbose();
+
+	/// Copies the tree (nodes and indices) of a BVH; vertices stay borrowed. False on out of memory.
+	bool ConvertFrom( const BVH& original );
+	/// Insertion-based optimisation (Bittner, Hapala, Havran 2013, "Fast Insertion-Based
+	/// Optimization of Bounding Volume Hierarchies"): each round removes the interior nodes with the
+	/// worst area inefficiency and reinserts their two subtrees where a branch-and-bound search finds
+	/// the lowest SAH. A move that would raise the SAH is undone, so SAHCost() never rises. Runs at
+	/// most 'iterations' rounds (10% of the interior nodes each) and stops once a round gains less than
+	/// 0.01%. extreme: 25% per round, and every such node (and its children) is also moved as a whole:
+	/// a little lower SAH, about 6x the time. progress, when set, is called after every round.
+	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
+	float SAHCost( uint32_t nodeIdx = 0 ) const;  // as BVH::SAHCost
+	/// Parent links, child boxes inside parents, leaf ranges in primIdx, depth. False with a reason.
+	bool Validate( std::string* reason = nullptr ) const;
+
+	BVHNode* bvhNode = nullptr;              // the nodes; root at 0
+	uint32_t* primIdx = nullptr;             // primitive indices, referenced by leaves
+	uint32_t usedNodes = 0, allocatedNodes = 0;
+	bvhvec4slice verts;                      // borrowed from the BVH it came from
+	const uint32_t* vertIdx = nullptr;
+	void ( *customGetAABB )( const unsigned, bvhvec3&, bvhvec3& ) = nullptr;
+	bool refittable = true;                  // carried over from the BVH (false for SBVH trees)
+
+private:
+	friend struct detail::Maintenance;
+	void Release();
+};
+
 // ==== [layout.mbvh] ================================================================================
+
+namespace detail {
+
+// ConvertedBuilds<Layout>: the public Build / BuildHQ / BuildAVX overloads of every layout that is
+// made by converting a binary BVH (MBVH, BVH4_CPU, BVH8_CPU, and any other such layout: BVH_SoA, the
+// GPU layouts). Each overload builds the layout's member 'bvh' with the same-named BVH call, then
+// calls layout.ConvertFrom( layout.bvh ). Use: class X : public BVHBase, public
+// detail::ConvertedBuilds<X> { ... BVH bvh; void ConvertFrom( const BVH& ); ... };
+// Source is a template parameter only so that a BVH call is looked up when it is used: a layout
+// compiles even while BVH lacks one of them.
+template <class Layout, class Source = BVH> class ConvertedBuilds
+{
+public:
+	void Build( const bvhvec4* vertices, uint32_t primCount ) { Run( [&]( Source& b ) { b.Build( vertices, primCount ); } ); }
+	void Build( const bvhvec4slice& vertices ) { Run( [&]( Source& b ) { b.Build( vertices ); } ); }
+	void BuildHQ( const bvhvec4* vertices, uint32_t primCount ) { Run( [&]( Source& b ) { b.BuildHQ( vertices, primCount ); } ); }
+	void BuildHQ( const bvhvec4slice& vertices ) { Run( [&]( Source& b ) { b.BuildHQ( vertices ); } ); }
+	void BuildAVX( const bvhvec4* vertices, uint32_t primCount ) { Run( [&]( Source& b ) { b.BuildAVX( vertices, primCount ); } ); }
+	void BuildAVX( const bvhvec4slice& vertices ) { Run( [&]( Source& b ) { b.BuildAVX( vertices ); } ); }
+#ifndef NO_INDEXED_GEOMETRY
+	void Build( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount ) { Run( [&]( Source& b ) { b.Build( vertices, indices, primCount ); } ); }
+	void Build( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount ) { Run( [&]( Source& b ) { b.Build( vertices, indices, primCount ); } ); }
+	void BuildHQ( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount ) { Run( [&]( Source& b ) { b.BuildHQ( vertices, indices, primCount ); } ); }
+	void BuildHQ( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount ) { Run( [&]( Source& b ) { b.BuildHQ( vertices, indices, primCount ); } ); }
+	void BuildAVX( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount ) { Run( [&]( Source& b ) { b.BuildAVX( vertices, indices, primCount ); } ); }
+	void BuildAVX( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount ) { Run( [&]( Source& b ) { b.BuildAVX( vertices, indices, primCount ); } ); }
+#endif
+private:
+	template <class F> void Run( F&& build )
+	{
+		Layout& self = static_cast<Layout&>( *this );
+		Source& source = self.bvh;
+		build( source );
+		self.ConvertFrom( source );
+	}
+};
+
+} // namespace detail
+
+/// MBVH<M> (M = 4 or 8): the binary BVH collapsed into an M-wide tree, each node taking the children
+/// of its largest-area descendants until it has M ("Getting Rid of Packets", Wald, Benthin, Boulos
+/// 2008; "Shallow Bounding Volume Hierarchies", Dammertz et al. 2008). The general wide tree that
+/// every wide layout (BVH4_CPU, BVH8_CPU, BVH4_GPU, BVH8_CWBVH) converts from. Leaves are the leaves of
+/// the source tree (no leaf is split or merged) and reference bvh.primIdx. Traversal here is plain
+/// C++ with the watertight triangle test: the same hits as BVH::Intersect; it is the reference the
+/// CPU layouts are checked against, not the fast path.
+template <int M> class MBVH : public BVHBase, public detail::ConvertedBuilds<MBVH<M>>
+{
+	static_assert( M >= 2 && M <= 32, "MBVH width must be 2..32" );
+public:
+	/// 64 bytes for M = 4, 80 for M = 8. The first 32 bytes have the layout of BVH::BVHNode.
+	/// Interior (triCount == 0): childCount children at mbvhNode[child[0 .. childCount)], all of them
+	/// allocated together, so child[i] == child[0] + i; slots childCount .. M - 1 are 0. Leaf
+	/// (triCount > 0): bvh.primIdx[firstTri .. firstTri + triCount). An interior node with no
+	/// children is the root of an empty tree. Children always have larger indices than their parent.
+	struct MBVHNode
+	{
+		bvhvec3 aabbMin; uint32_t firstTri;
+		bvhvec3 aabbMax; uint32_t triCount;
+		uint32_t child[M];
+		uint32_t childCount;
+		uint32_t dummy[( ( 30 - M ) & 3 ) + 1];  // pads the node to a multiple of 16 bytes
+		bool isLeaf() const { return triCount > 0; }
+	};
+	MBVH( BVHContext ctx = {} ) : BVHBase( ctx ), bvh( ctx ) { layout = LAYOUT_MBVH; }
+	MBVH( const MBVH& ) = delete;            // no copies (yet): convert again from a copy of bvh
+	MBVH& operator=( const MBVH& ) = delete;
+	~MBVH();
+	/// Collapses source (copied into bvh first unless it is bvh itself). Build/BuildHQ/BuildAVX (from
+	/// detail::ConvertedBuilds) build bvh and call this. False (LastError) when out of memory.
+	/// leafPrims > 0: a subtree of at most leafPrims primitives whose references are contiguous in
+	/// bvh.primIdx (true of every builder's tree) becomes one leaf; 0 keeps the source's leaves.
+	bool ConvertFrom( const BVH& source, uint32_t leafPrims = 0 );
+	/// Closest hit, the same answer as BVH::Intersect; returns the number of nodes visited.
+	int32_t Intersect( Ray& ray ) const;
+	bool IsOccluded( const Ray& ray ) const;
+	/// Recomputes every box from the current vertices (same triangle count, same order), in this tree
+	/// and in bvh; the topology is kept.
+	void Refit();
+	float SAHCost() const;                   // the BVH::SAHCost formula over the wide tree
+	int32_t NodeCount() const;               // nodes reachable from the root (leaves included)
+	int32_t LeafCount() const;
+	/// Every primitive reference of bvh exactly once, children inside their parent, children
+	/// allocated contiguously after their parent. False with a reason.
+	bool Validate( std::string* reason = nullptr ) const;
+
+	BVH bvh;                                 // the binary BVH this tree was collapsed from
+	MBVHNode* mbvhNode = nullptr;            // root at 0
+	uint32_t usedNodes = 0, allocatedNodes = 0;
+};
 
 // ==== [layout.soa] =================================================================================
 
+/// BVH_SoA: the binary BVH with both child boxes of an interior node stored in that node, per axis
+/// as [left min, left max, right min, right max] (structure of arrays), so one 64-byte line gives
+/// the ray everything it needs for a step and the SSE slab test reads its operands without the
+/// transposes BVH needs (the node of Aila and Laine 2009, "Understanding the Efficiency of Ray
+/// Traversal on GPUs", which stores the child boxes in the parent; original tinybvh's BVH_SoA).
+/// Leaves are not nodes: a child reference carries the leaf's primitive range, so a leaf costs no
+/// node fetch. Same hits as BVH::Intersect (same box and triangle tests, same order). Without SSE
+/// (TINYBVH_NO_SIMD or a non-x86 target) the same layout is traced with the scalar slab test.
+class BVH_SoA : public BVHBase, public detail::ConvertedBuilds<BVH_SoA>
+{
+public:
+	/// 64 bytes. Child c (0 left, 1 right): box x in xxxx[2c .. 2c+1] (min, max), y, z likewise;
+	/// count[c] == 0: interior, node index child[c]; count[c] > 0: leaf over
+	/// bvh.primIdx[child[c] .. child[c] + count[c]).
+	struct TINYBVH_ALIGNED( 64 ) BVHNode
+	{
+		float xxxx[4], yyyy[4], zzzz[4];
+		uint32_t child[2], count[2];
+	};
+	BVH_SoA( BVHContext ctx = {} ) : BVHBase( ctx ), bvh( ctx ) { layout = LAYOUT_BVH_SOA; }
+	BVH_SoA( const BVH_SoA& ) = delete;      // no copies: convert again from a copy of bvh
+	BVH_SoA& operator=( const BVH_SoA& ) = delete;
+	~BVH_SoA();
+	using detail::ConvertedBuilds<BVH_SoA>::Build;  // Build / BuildHQ / BuildAVX: build bvh, convert
+#ifndef NO_CUSTOM_GEOMETRY
+	/// Custom geometry: as BVH::Build( getAABB, count ); set bvh.customIntersect / customIsOccluded.
+	void Build( void ( *getAABB )( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ), uint32_t primCount );
+#endif
+	/// Converts source (copied into bvh first unless it is bvh itself). False (LastError) when out
+	/// of memory; the layout is then empty and every ray misses.
+	bool ConvertFrom( const BVH& source );
+	/// Closest hit, the same answer as bvh.Intersect; returns the number of nodes visited.
+	int32_t Intersect( Ray& ray ) const;
+	bool IsOccluded( const Ray& ray ) const;
+	/// After the vertices moved (same triangles, same order): bvh.Refit() and convert again. False
+	/// (LastError) when that fails (see BVH::Refit).
+	bool Refit();
+	/// bvh.Optimize( iterations, extreme ) and convert again.
+	bool Optimize( uint32_t iterations = 25, bool extreme = false );
+	/// The file holds bvh (BVH::Save's format); Load reads it for these vertices and converts.
+	bool Save( const char* fileName ) const;
+	bool Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount );
+
+	BVH bvh;                                 // the binary BVH this layout was converted from
+	BVHNode* bvhNode = nullptr;              // interior nodes; the root at 0 unless rootCount > 0
+	bvhvec4* tris = nullptr;                 // triangles: 3 vertices per primitive reference, in
+	                                         // bvh.primIdx order (nullptr for custom geometry)
+	uint32_t rootCount = 0;                  // > 0: the whole tree is one leaf over primIdx[0 .. rootCount)
+	uint32_t usedNodes = 0, allocatedNodes = 0;
+};
+
 // ==== [layout.bvh4cpu] =============================================================================
+
+namespace detail {
+
+/// What BVH4_CPU (W = 4) and BVH8_CPU (W = 8) share: one implementation, two widths. The nodes are
+/// those of "Accelerated single ray tracing for wide vector units" (Fuetterling, Lojewski, Pfreundt,
+/// Ebert 2017): the W child boxes of a node stored axis by axis, so one ray is tested against all W
+/// boxes with a few W-wide instructions; children hit are visited nearest first (sorted by entry
+/// distance). Leaves are inlined into their parent as references to blocks of 4 triangles in SoA
+/// form, tested at once with a float Moeller-Trumbore test.
+/// Robustness trade-off: unlike the watertight double-precision test of BVH / MBVH, the float test
+/// can miss a ray that passes exactly through a shared edge or vertex, and its t differs from theirs
+/// in the last bits (tests/test_wide.cpp counts such rays: they are rare, well under 1e-4).
+/// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
+/// otherwise the same loop runs on plain C++ arrays (slower, same results).
+///
+/// A leaf block, 160 bytes: 4 triangles in SoA form for Moeller-Trumbore, vertex 0 and the two edges
+/// from it, per coordinate, 4 lanes. prim[i]: the triangle of lane i; the top bit of prim[0]
+/// (CONTINUE_BIT) says that the next block belongs to the same leaf. An unused lane has zero edges
+/// (a zero determinant: never hit).
+struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
+{
+	float v0[3][4], e1[3][4], e2[3][4];
+	uint32_t prim[4];
+};
+template <int W> class WideCPU : public BVHBase
+{
+public:
+	/// W = 4: 128 bytes, W = 8: 256 bytes, 64-byte aligned.
+	/// bounds[2a][i] / bounds[2a + 1][i]: min / max of child i on axis a (a = x, y, z). An unused
+	/// slot has the empty box min = 1e30, max = -1e30, which no ray enters. child[i]: an interior
+	/// child's node index, or LEAF_BIT | the first LeafBlock of a leaf child.
+	struct TINYBVH_ALIGNED( 64 ) Node
+	{
+		float bounds[6][W];
+		uint32_t child[W];
+		uint32_t dummy[W];  // pads to a multiple of 64 bytes
+	};
+	typedef WideLeafBlock LeafBlock;
+	static const uint32_t LEAF_BIT = 0x80000000u, CONTINUE_BIT = 0x80000000u;
+	WideCPU( BVHContext ctx, BVHLayout id ) : BVHBase( ctx ), mbvh( ctx ) { layout = id; }
+	WideCPU( const WideCPU& ) = delete;
+	WideCPU& operator=( const WideCPU& ) = delete;
+	~WideCPU();
+	/// Collapses source into mbvh (copying it into bvh first unless it is bvh itself), then converts.
+	/// False (LastError) when out of memory or for custom geometry (triangles only).
+	bool ConvertFrom( const BVH& source );
+	/// Converts an MBVH<W> (copied into mbvh unless it is mbvh itself).
+	bool ConvertFrom( const MBVH<W>& source );
+	/// Closest hit into ray.hit (0 < t < ray.hit.t); returns the number of nodes visited.
+	int32_t Intersect( Ray& ray ) const;
+	bool IsOccluded( const Ray& ray ) const;
+	/// After the vertices moved (same triangles, same order): refits mbvh (and bvh) and converts
+	/// again. False, with LastError, when that fails (see BVH::Refit).
+	bool Refit();
+	/// Optimises bvh (BVH::Optimize, same arguments) and converts again. (A template only so that
+	/// it is compiled where it is used.)
+	template <class Tree = BVH> bool Optimize( uint32_t iterations = 25, bool extreme = false )
+	{
+		Tree& tree = bvh;
+		if (!tree.Optimize( iterations, extreme )) { Fail( tree.LastError() ); return false; }
+		return ConvertFrom( tree );
+	}
+	/// Bytes of this layout's own arrays (nodes and leaf blocks), without mbvh and bvh.
+	size_t UsedBytes() const { return (size_t)usedNodes * sizeof( Node ) + (size_t)usedBlocks * sizeof( LeafBlock ); }
+
+	/// Subtrees of at most this many primitives become one leaf when collapsing a BVH (4: one block;
+	/// the tree's own leaves are kept whatever their size).
+	uint32_t leafPrims = 4;
+	MBVH<W> mbvh;                            // the wide tree this layout was converted from
+	BVH& bvh = mbvh.bvh;                     // ... and the binary BVH under it
+	Node* node = nullptr;                    // root at 0; always interior (a one-leaf tree gets a root)
+	LeafBlock* block = nullptr;
+	uint32_t usedNodes = 0, usedBlocks = 0, allocatedNodes = 0, allocatedBlocks = 0;
+};
+
+} // namespace detail
+
+/// BVH4_CPU: 4-wide nodes and 4-triangle SoA leaves, traced with SSE (detail::WideCPU<4>).
+class BVH4_CPU : public detail::WideCPU<4>, public detail::ConvertedBuilds<BVH4_CPU>
+{
+public:
+	BVH4_CPU( BVHContext ctx = {} ) : WideCPU( ctx, LAYOUT_BVH4_CPU ) {}
+};
 
 // ==== [layout.bvh8cpu] =============================================================================
 
+/// BVH8_CPU: 8-wide nodes and 4-triangle SoA leaves, traced with AVX (detail::WideCPU<8>). Without
+/// AVX at compile time it runs the same traversal in plain C++.
+class BVH8_CPU : public detail::WideCPU<8>, public detail::ConvertedBuilds<BVH8_CPU>
+{
+public:
+	BVH8_CPU( BVHContext ctx = {} ) : WideCPU( ctx, LAYOUT_BVH8_CPU ) {}
+};
+
 // ==== [layout.double] ==============================================================================
 
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+/// BVH_Double: a binary BVH in double precision, traced with RayEx, for scenes that float cannot
+/// hold (far from the origin, or huge extents with small detail). The tree is built by the binned
+/// SAH builder in float over the primitives' double boxes taken relative to the scene's centre and
+/// rounded outwards (so the topology is as good as float allows at the scene's own scale), then
+/// every box is recomputed bottom-up in double from the primitives: traversal and the triangle test
+/// (the watertight test of [trav.common], evaluated in double) never see a float. Precision: boxes
+/// are exact double bounds of the primitives; hits are as precise as a double ray/triangle test.
+/// A primitive whose box is NaN, infinite or beyond +-1e300 stays out of the tree (never hit).
+class BVH_Double : public BVHBase
+{
+public:
+	/// 64 bytes: the layout of BVH::BVHNode in double (the slab test reads both through one template).
+	struct BVHNode
+	{
+		bvhdbl3 aabbMin; uint64_t leftFirst;
+		bvhdbl3 aabbMax; uint64_t triCount;
+		bool isLeaf() const { return triCount > 0; }
+	};
+	BVH_Double( BVHContext ctx = {} ) : BVHBase( ctx ) { layout = LAYOUT_BVH_DOUBLE; }
+	BVH_Double( const BVH_Double& ) = delete;  // no copies: build again
+	BVH_Double& operator=( const BVH_Double& ) = delete;
+	~BVH_Double();
+	/// Triangles: 3 bvhdbl3 per triangle (borrowed until the next Build). False (LastError) on failure.
+	bool Build( const bvhdbl3* vertices, uint32_t primCount );
+#ifndef NO_CUSTOM_GEOMETRY
+	/// Custom geometry in double: getAABB(i, bmin, bmax); then set customIntersect / customIsOccluded
+	/// (same contract as BVH's, with RayEx).
+	bool Build( void ( *getAABB )( const unsigned i, bvhdbl3& bmin, bvhdbl3& bmax ), uint32_t primCount );
+#endif
+	/// Closest hit into ray.hit (0 < t < ray.hit.t); returns the number of nodes visited.
+	int32_t Intersect( RayEx& ray ) const;
+	/// True if any primitive is hit at 0 < t < ray.hit.t.
+	bool IsOccluded( const RayEx& ray ) const;
+	/// Every primitive in the tree once, children inside their parents, leaves around their
+	/// primitives (in double). False with a reason.
+	bool Validate( std::string* reason = nullptr ) const;
+
+	const bvhdbl3* verts = nullptr;          // 3 per triangle (yours, borrowed); nullptr for custom geometry
+	BVHNode* bvhNode = nullptr;              // root at 0; children of an interior node at leftFirst, +1
+	uint32_t* primIdx = nullptr;             // primitive indices, referenced by leaves
+	uint32_t usedNodes = 0;
+	bvhdbl3 aabbMinEx = bvhdbl3( 1e300, 1e300, 1e300 ), aabbMaxEx = bvhdbl3( -1e300, -1e300, -1e300 );  // root bounds in double
+	bool (*customIntersect)( RayEx&, const unsigned ) = nullptr;
+	bool (*customIsOccluded)( const RayEx&, const unsigned ) = nullptr;
+	void ( *customGetAABB )( const unsigned, bvhdbl3&, bvhdbl3& ) = nullptr;
+private:
+	bool BuildFrom( uint32_t primCount );    // the shared build of both overloads
+	void Release();
+};
+#endif
+
 // ==== [layout.gpu] =================================================================================
+// The GPU layouts. Their node structs, the ray/hit records of the kernels and the traversal limits are
+// written once, below, in the common subset of C++ and OpenCL C 1.2 (plain structs of 32-bit scalars,
+// 16-byte aligned, no member functions). kernels/tinybvh_cl.h copies the text between the two
+// "[gpu.shared.types]" marker lines (and the "[gpu.shared.trav]" block of [trav.gpu]) out of this
+// file and prepends it, with #line directives, to the kernel source: the kernels read exactly the
+// bytes these structs describe, and compiler messages point back into tiny_bvh.h. The OpenCL side
+// defines uint32_t and TINYBVH_ALIGNED itself (kernels/tinybvh_prelude.cl).
+// [gpu.shared.types] begin
+/// Limits of the GPU traversals (the kernels size their stacks with these). The converters refuse
+/// (Fail) a tree that would need more: BVH_GPU pushes at most one entry per level, BVH4_GPU three,
+/// BVH8_CWBVH one node group (Ylitie et al. 2017) per level.
+enum GPULimits
+{
+	GPU_STACK_BVH2 = 64, GPU_STACK_BVH4 = 192, GPU_STACK_CWBVH = 64,
+	GPU_CWBVH_MAX_LEAF = 3    // triangles per CWBVH leaf (the 3-bit unary count of the meta byte)
+};
+/// A triangle as every GPU layout stores it, in leaf order (no index indirection): 48 bytes. prim:
+/// the index given to Build; last: 1 on the last triangle of a BVH4_GPU leaf (else 0).
+typedef struct TINYBVH_ALIGNED( 16 ) GPUTriangle
+{
+	float v0x, v0y, v0z; uint32_t prim;
+	float v1x, v1y, v1z; uint32_t last;
+	float v2x, v2y, v2z; uint32_t pad;
+} GPUTriangle;
+/// BVH_GPU node, 64 bytes (Aila and Laine 2009, "Understanding the Efficiency of Ray Traversal on
+/// GPUs"): the boxes of both children are in the parent, so one fetch decides where to go. A child
+/// with count > 0 is a leaf over triangles [ref, ref + count); count == 0: interior, node index ref.
+/// An empty child has the box (1e30, -1e30), which every ray misses.
+typedef struct TINYBVH_ALIGNED( 16 ) GPUNode2
+{
+	float lminx, lminy, lminz; uint32_t left;
+	float lmaxx, lmaxy, lmaxz; uint32_t right;
+	float rminx, rminy, rminz; uint32_t leftCount;
+	float rmaxx, rmaxy, rmaxz; uint32_t rightCount;
+} GPUNode2;
+/// BVH4_GPU node, 64 bytes: four child boxes quantised to 8 bits per plane on the grid
+/// p + q * 2^(e - 127) per axis (p: parent minimum; e: biased exponent byte, x in bits 0..7, y 8..15,
+/// z 16..23 of 'e'), rounded outward (never loses a hit). qlo[a] / qhi[a]: byte i = child i on axis
+/// a. child[i]: 0 = empty, 0x80000000 (leaf flag) | block offset of the leaf's first GPUTriangle (triangles follow
+/// until one has last == 1), else the block offset of the child node. Blocks are 16 bytes: nodes and
+/// their leaves' triangles share one buffer, triangles right after their node ("inline").
+typedef struct TINYBVH_ALIGNED( 16 ) GPUNode4
+{
+	float px, py, pz; uint32_t e;
+	uint32_t child[4];
+	uint32_t qlo[3], qhi[3];
+	uint32_t pad[2];
+} GPUNode4;
+/// BVH8_CWBVH node, 80 bytes (Ylitie, Karras, Laine 2017, "Efficient Incoherent Ray Traversal on GPUs
+/// Through Compressed Wide BVHs"): p and exponents as in GPUNode4 (e: x, y, z bytes; imask in the top
+/// byte: bit i set when slot i is an interior child); interior children are nodes childBase + the
+/// number of interior slots below i; meta byte i: 0 empty, interior 0b001 << 5 | (24 + i), leaf:
+/// unary triangle count (0b001, 0b011, 0b111) << 5 | offset of its first triangle from triBase (0..23).
+/// q[0..5]: qlo x (children 0-3, 4-7), qlo y, qlo z; q[6..11]: qhi x, y, z. Slots are assigned per
+/// octant of the child's centre (the kernel visits slot i ^ octant-of-ray order, nearest first).
+typedef struct TINYBVH_ALIGNED( 16 ) GPUNodeCW
+{
+	float px, py, pz; uint32_t eimask;
+	uint32_t childBase, triBase, meta[2];
+	uint32_t q[12];
+} GPUNodeCW;
+/// Ray record of the batch kernels, 32 bytes: origin, tmax (the query distance), direction (used as
+/// given; t is in units of its length).
+typedef struct TINYBVH_ALIGNED( 16 ) GPURay
+{
+	float ox, oy, oz, tmax;
+	float dx, dy, dz; uint32_t pad;
+} GPURay;
+/// Closest-hit result, 16 bytes: a miss leaves t = tmax and prim = 0xFFFFFFFF.
+typedef struct TINYBVH_ALIGNED( 16 ) GPUHit
+{
+	float t, u, v; uint32_t prim;
+} GPUHit;
+// [gpu.shared.types] end
+#ifndef __OPENCL_VERSION__
+static_assert( sizeof( GPUTriangle ) == 48 && sizeof( GPUNode2 ) == 64 && sizeof( GPUNode4 ) == 64, "GPU layout sizes" );
+static_assert( sizeof( GPUNodeCW ) == 80 && sizeof( GPURay ) == 32 && sizeof( GPUHit ) == 16, "GPU layout sizes" );
+#endif
+
+/// BVH_GPU: the binary BVH in the node format of GPUNode2, depth-first (the nearer-looking child
+/// first), triangles copied in leaf order. ConvertFrom is a single pass over the BVH.
+class BVH_GPU : public BVHBase, public detail::ConvertedBuilds<BVH_GPU>
+{
+public:
+	BVH_GPU( BVHContext ctx = {} ) : BVHBase( ctx ), bvh( ctx ) { layout = LAYOUT_BVH_GPU; }
+	BVH_GPU( const BVH_GPU& ) = delete;
+	BVH_GPU& operator=( const BVH_GPU& ) = delete;
+	~BVH_GPU();
+	/// From a triangle BVH (copied into bvh unless it is bvh); false (LastError) on custom geometry,
+	/// a too deep tree or no memory, leaving an empty layout that every ray misses.
+	bool ConvertFrom( const BVH& source );
+	/// CPU reference of the kernel: the same traversal code (the [gpu.shared.trav] block).
+	int32_t Intersect( Ray& ray ) const;
+	bool IsOccluded( const Ray& ray ) const;
+	BVH bvh;                                 // the binary BVH this was converted from
+	GPUNode2* bvhNode = nullptr;             // root at 0
+	GPUTriangle* tris = nullptr;             // idxCount triangles in leaf order
+	uint32_t usedNodes = 0;
+private:
+	void Release();
+};
+
+/// BVH4_GPU: MBVH<4> in GPUNode4 nodes with the triangles of each node's leaves right after it, in
+/// one buffer of 16-byte blocks (bvh4Data, blocks of them).
+class BVH4_GPU : public BVHBase, public detail::ConvertedBuilds<BVH4_GPU>
+{
+public:
+	BVH4_GPU( BVHContext ctx = {} ) : BVHBase( ctx ), bvh( ctx ) { layout = LAYOUT_BVH4_GPU; }
+	BVH4_GPU( const BVH4_GPU& ) = delete;
+	BVH4_GPU& operator=( const BVH4_GPU& ) = delete;
+	~BVH4_GPU();
+	bool ConvertFrom( const BVH& source );   // collapses through MBVH<4>; false as BVH_GPU::ConvertFrom
+	bool ConvertFrom( const MBVH<4>& source );
+	int32_t Intersect( Ray& ray ) const;     // CPU reference of the kernel (shared code)
+	bool IsOccluded( const Ray& ray ) const;
+	BVH bvh;
+	bvhvec4* bvh4Data = nullptr;             // nodes (4 blocks) and triangles (3 blocks); root at block 0
+	uint32_t blocks = 0;
+private:
+	void Release();
+};
+
+/// BVH8_CWBVH: MBVH<8> in GPUNodeCW nodes (leaves of more than 3 triangles are split while
+/// converting), triangles in a separate buffer, per node contiguous. Costly to convert: Save / Load
+/// cache it for static scenes.
+class BVH8_CWBVH : public BVHBase, public detail::ConvertedBuilds<BVH8_CWBVH>
+{
+public:
+	BVH8_CWBVH( BVHContext ctx = {} ) : BVHBase( ctx ), bvh( ctx ) { layout = LAYOUT_CWBVH; }
+	BVH8_CWBVH( const BVH8_CWBVH& ) = delete;
+	BVH8_CWBVH& operator=( const BVH8_CWBVH& ) = delete;
+	~BVH8_CWBVH();
+	bool ConvertFrom( const BVH& source );   // collapses through MBVH<8>; false as BVH_GPU::ConvertFrom
+	bool ConvertFrom( const MBVH<8>& source );
+	int32_t Intersect( Ray& ray ) const;     // CPU reference of the kernel (shared code)
+	bool IsOccluded( const Ray& ray ) const;
+	/// Writes nodes and triangles with a header (format version, layout, counts, a checksum of the
+	/// vertices). Load reads it back for the same vertices (and indices); false, with LastError, on
+	/// a missing, foreign, truncated or stale file. bvh stays empty after Load.
+	bool Save( const char* fileName ) const;
+	bool Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount );
+#ifndef NO_INDEXED_GEOMETRY
+	bool Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount );
+#endif
+	BVH bvh;
+	GPUNodeCW* bvh8Node = nullptr;           // root at 0
+	GPUTriangle* bvh8Tris = nullptr;
+	uint32_t usedNodes = 0, usedTris = 0;
+private:
+	void Release();
+	bool LoadFile( const char* fileName, const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount );
+	uint64_t sourceHash = 0;                 // checksum of the vertices Save records
+};
 
 } // namespace tinybvh
 
@@ -701,6 +1250,7 @@ void BVH::CopySettings( const BVH& other )
 {
 	BVHBase::operator=( other );
 	verts = other.verts, vertIdx = other.vertIdx, hqbvhbins = other.hqbvhbins;
+	hqHalfBins = other.hqHalfBins, hqSlack = other.hqSlack, useFullSweep = other.useFullSweep, refittable = other.refittable;
 	customIntersect = other.customIntersect, customIsOccluded = other.customIsOccluded;
 	customGetAABB = other.customGetAABB;
 }
@@ -852,6 +1402,15 @@ struct BuildInput
 	uint32_t primCount = 0;
 };
 
+// The slice of an indexed overload that gets no vertex count: every index is taken as valid, so the
+// slice spans the largest one.
+inline bvhvec4slice IndexedSlice( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
+{
+	uint32_t maxIndex = 0;
+	for (size_t i = 0; i < (size_t)primCount * 3; i++) maxIndex = std::max( maxIndex, indices[i] );
+	return bvhvec4slice( vertices, primCount ? maxIndex + 1 : 0 );
+}
+
 // Box of primitive i, or false when it must stay out of the tree (see "odd input" at the top).
 inline bool PrimitiveBox( const BuildInput& in, uint32_t i, bvhvec3& bmin, bvhvec3& bmax )
 {
@@ -891,6 +1450,7 @@ inline bool PrimitiveBox( const BuildInput& in, uint32_t i, bvhvec3& bmin, bvhve
 struct Task
 {
 	uint32_t node, first, count, depth;
+	uint32_t limit;  // BuildHQ: the node may use reference slots [first, limit) ([build.sbvh])
 	Box4 cent;  // bounds of the centroid sums of the node's primitives
 };
 
@@ -901,6 +1461,8 @@ struct Split
 	uint32_t bins = 2;    // bins on that axis
 	float smin = 0, scale = 0;
 	bool median = false;  // split at the object median instead (depth limit)
+	bool bounds = false;  // BuildAVX: the children's boxes and centroid bounds below are known (from the bins)
+	Box4 lbox, rbox, lcent, rcent;
 };
 
 inline int LongestAxis( const Box4& b )
@@ -915,6 +1477,9 @@ inline uint32_t BinOf( float s, float smin, float scale, uint32_t bins )
 	return b < bins - 1 ? b : bins - 1;
 }
 
+struct SweepState;
+struct SpatialState;
+
 struct Builder
 {
 	BVH& bvh;
@@ -924,6 +1489,17 @@ struct Builder
 	uint32_t threads;
 	bool quick;           // BuildQuick: midpoint splits
 	float ctrav, cint;
+	// The other builders hook in here (their node splitters are defined in their own sections).
+	bool avx = false;                   // BuildAVX: frag holds the records themselves, in tree order
+	SweepState* sweep = nullptr;        // full-sweep SAH ([build.sweep])
+	SpatialState* spatial = nullptr;    // BuildHQ ([build.sbvh])
+	uint32_t capacity = 0;              // BuildHQ: reference slots of the root (0: n)
+	template <uint32_t BINS> Split SplitAVX( const Task& t, const BVH::BVHNode& node, bool mayFork ) const;
+	uint32_t PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent ) const;
+	bool SweepSplitNode( const Task& t, Task& left, Task& right ) const;
+	bool SpatialSplitNode( const Task& t, Task& left, Task& right, bool mayFork ) const;
+	static bool PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t threads, Box4& rootCent, BVH::Fragment*& rec );
+	static bool AlignedVertices( BVH& bvh, const bvhvec4slice& v, const char* who );
 
 		// Per-axis scale that maps centroid sums to [0, bins); 0 for an axis without extent.
 	static void AxisScales( const Box4& cent, uint32_t bins, float smin[3], float scale[3] )
@@ -940,6 +1516,10 @@ struct Builder
 	{
 		Box4 box[3][BINS];
 		uint32_t count[3][BINS] = {};
+		void Merge( const Bins& o )
+		{
+			for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++) box[a][b].Grow( o.box[a][b] ), count[a][b] += o.count[a][b];
+		}
 	};
 
 	template <uint32_t BINS> void BinRange( uint32_t first, uint32_t count, const float smin[3], const float scale[3], Bins<BINS>& out ) const
@@ -965,23 +1545,34 @@ struct Builder
 	// compared without dividing by the node's area, so zero-area nodes are fine.
 	template <uint32_t BINS> Split SplitBinned( const Task& t, const BVH::BVHNode& node, bool mayFork ) const
 	{
-		Split best;
-		best.bins = BINS;
 		float smin[3], scale[3];
 		AxisScales( t.cent, BINS, smin, scale );
 		Bins<BINS> bins;
+		BinNode( t, mayFork, bins, [&]( uint32_t first, uint32_t count, Bins<BINS>& out ) { BinRange( first, count, smin, scale, out ); } );
+		return SweepBins( t, node, bins, smin, scale );
+	}
+
+	// Fills bins with binRange( first, count, bins ) over t's range; big nodes at the top of the tree
+	// (mayFork) are binned on all threads, each into its own bins, merged in thread order.
+	// B: Bins<BINS>, or any bins type with Merge (BuildAVX has its own).
+	template <class B, class F> void BinNode( const Task& t, bool mayFork, B& bins, F&& binRange ) const
+	{
 		const uint32_t forkThreads = ( mayFork && t.count >= 65536 && threads > 1 ) ? threads : 1;
-		if (forkThreads == 1) BinRange( t.first, t.count, smin, scale, bins );
-		else
-		{
-			Bins<BINS> part[64];
-			Fork( forkThreads, [&]( uint32_t ti ) {
-				const uint64_t a = (uint64_t)t.count * ti / forkThreads, b = (uint64_t)t.count * ( ti + 1 ) / forkThreads;
-				BinRange( t.first + (uint32_t)a, (uint32_t)( b - a ), smin, scale, part[ti] );
-			} );
-			for (uint32_t ti = 0; ti < forkThreads; ti++) for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++)
-				bins.box[a][b].Grow( part[ti].box[a][b] ), bins.count[a][b] += part[ti].count[a][b];
-		}
+		if (forkThreads == 1) { binRange( t.first, t.count, bins ); return; }
+		B part[64];
+		Fork( forkThreads, [&]( uint32_t ti ) {
+			const uint64_t a = (uint64_t)t.count * ti / forkThreads, b = (uint64_t)t.count * ( ti + 1 ) / forkThreads;
+			binRange( t.first + (uint32_t)a, (uint32_t)( b - a ), part[ti] );
+		} );
+		for (uint32_t ti = 0; ti < forkThreads; ti++) bins.Merge( part[ti] );
+	}
+
+	// The SAH sweep over filled bins (shared with BuildAVX, which fills them differently).
+	template <uint32_t BINS> Split SweepBins( const Task& t, const BVH::BVHNode& node, const Bins<BINS>& bins,
+		const float smin[3], const float scale[3] ) const
+	{
+		Split best;
+		best.bins = BINS;
 		// Areas in float, of extents divided by the node's largest extent: no overflow at 1e37, and
 		// the cost ranking is unchanged by the common scale.
 		const bvhvec3 ext = node.aabbMax - node.aabbMin;
@@ -1068,17 +1659,20 @@ struct Builder
 	// Returns false for a leaf; else fills the two child tasks.
 	bool SplitNode( const Task& t, Task& left, Task& right, bool mayFork = false ) const
 	{
+		if (sweep) return SweepSplitNode( t, left, right );
+		if (spatial) return SpatialSplitNode( t, left, right, mayFork );
 		BVH::BVHNode& node = slot[t.node];
 		node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
 		if (t.count < 2) return false;
-		Split s = quick ? SplitMidpoint( t ) : t.count > TINYBVH_TOP_BINS_ABOVE ? SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork )
-			: SplitBinned<BVHBINS>( t, node, mayFork );
+		const bool top = t.count > TINYBVH_TOP_BINS_ABOVE;
+		Split s = quick ? SplitMidpoint( t ) : avx ? ( top ? SplitAVX<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitAVX<BVHBINS>( t, node, mayFork ) )
+			: top ? SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitBinned<BVHBINS>( t, node, mayFork );
 		if (s.axis < 0) return false;
 		if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
 			s.axis = LongestAxis( t.cent ), s.median = true;
 		Box4 lbox, rbox;
 		left.cent = Box4(), right.cent = Box4();
-		const uint32_t leftCount = Partition( t, s, lbox, rbox, left.cent, right.cent );
+		const uint32_t leftCount = avx ? PartitionRecords( t, s, lbox, rbox, left.cent, right.cent ) : Partition( t, s, lbox, rbox, left.cent, right.cent );
 		if (leftCount == 0 || leftCount == t.count) return false;  // cannot happen; stay safe
 		const uint32_t pair = 2 * ( t.first + leftCount );
 		BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
@@ -1096,8 +1690,8 @@ struct Builder
 		stack[sp++] = root;
 		while (sp > 0)
 		{
-			Task t = stack[--sp], l, r;
-			if (SplitNode( t, l, r )) stack[sp++] = r, stack[sp++] = l;
+			const Task t = stack[--sp];
+			if (SplitNode( t, stack[sp + 1], stack[sp] )) sp += 2;  // children written in place (no copies), left on top
 		}
 	}
 
@@ -1107,6 +1701,7 @@ struct Builder
 		root.aabbMin = bvh.aabbMin, root.aabbMax = bvh.aabbMax;
 		Task rootTask;
 		rootTask.node = 0, rootTask.first = 0, rootTask.count = n, rootTask.depth = 0, rootTask.cent = rootCent;
+		rootTask.limit = capacity ? capacity : n;
 		if (threads <= 1) BuildSubtree( rootTask );
 		else
 		{
@@ -1196,28 +1791,47 @@ struct Builder
 		bvh.aabbMin = box.Min(), bvh.aabbMax = box.Max();
 	}
 
-	static void Build( BVH& bvh, const BuildInput& in, bool quick )
+	// What every builder does first: reset, buffers for 'capacity' references, fragments, the root
+	// and the scratch nodes. False when there is nothing (more) to do: an empty tree, or a failure
+	// (reported; the BVH stays empty and rays miss). prepare( threads, rootCent ) fills the fragments.
+	template <class P> static bool Start( BVH& bvh, const BuildInput& in, uint32_t capacity, uint32_t& threads, Box4& rootCent, P&& prepare )
 	{
 		bvh.lastError[0] = 0;
-		bvh.idxCount = 0, bvh.usedNodes = 0;
+		bvh.idxCount = 0, bvh.usedNodes = 0, bvh.refittable = true;
 		bvh.verts = in.verts, bvh.vertIdx = in.indices, bvh.customGetAABB = in.getAABB;
-		if (in.primCount > 0x7fffffffu) { bvh.Fail( "BVH::Build: more than 2^31 - 1 primitives" ); bvh.triCount = 0; return; }
-		if (!bvh.Reserve( in.primCount )) return;  // reported; the BVH stays empty (rays miss)
+		if (in.primCount > 0x7fffffffu || capacity > 0x7fffffffu) { bvh.Fail( "BVH::Build: more than 2^31 - 1 primitives" ); bvh.triCount = 0; return false; }
+		if (!bvh.Reserve( capacity )) return false;
 		bvh.triCount = in.primCount;
-		const uint32_t threads = BuildThreads( bvh.buildThreads, in.primCount );
-		Box4 rootCent;
-		Prepare( bvh, in, threads, rootCent );
+		threads = BuildThreads( bvh.buildThreads, in.primCount );
+		prepare( threads, rootCent );
 		BVH::BVHNode& root = bvh.bvhNode[0];
 		root.aabbMin = bvh.aabbMin, root.aabbMax = bvh.aabbMax, root.leftFirst = 0, root.triCount = 0;
 		bvh.usedNodes = 1;
-		if (bvh.idxCount == 0) return;  // empty tree: the root is an empty leaf-less node; rays miss
-		bvh.scratchNode = (BVH::BVHNode*)bvh.Allocate( 2 * (size_t)bvh.idxCount * sizeof( BVH::BVHNode ) );
-		if (!bvh.scratchNode) { bvh.idxCount = 0; return; }
-		Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, quick, bvh.c_trav, bvh.c_int };
-		b.Run( rootCent, bvh.idxCount );
+		if (bvh.idxCount == 0) return false;  // empty tree: the root is an empty leaf-less node; rays miss
+		bvh.scratchNode = (BVH::BVHNode*)bvh.Allocate( 2 * ( (size_t)bvh.idxCount + capacity - in.primCount ) * sizeof( BVH::BVHNode ) );
+		if (!bvh.scratchNode) { bvh.idxCount = 0; return false; }
+		return true;
+	}
+
+	static void Finish( BVH& bvh )
+	{
 		bvh.Free( bvh.scratchNode );
 		bvh.scratchNode = nullptr;
 	}
+
+	static void Build( BVH& bvh, const BuildInput& in, bool quick )
+	{
+		if (bvh.useFullSweep && !quick) { BuildSweep( bvh, in ); return; }
+		uint32_t threads;
+		Box4 rootCent;
+		if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
+		Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, quick, bvh.c_trav, bvh.c_int };
+		b.Run( rootCent, bvh.idxCount );
+		Finish( bvh );
+	}
+	static void BuildAVX( BVH& bvh, const BuildInput& in );      // [build.avx]
+	static void BuildSweep( BVH& bvh, const BuildInput& in );    // [build.sweep]
+	static void BuildSpatial( BVH& bvh, const BuildInput& in );  // [build.sbvh]
 };
 
 } // namespace detail
@@ -1234,10 +1848,7 @@ void BVH::Build( const bvhvec4slice& vertices )
 #ifndef NO_INDEXED_GEOMETRY
 void BVH::Build( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
 {
-	// No vertex count is given: every index is taken as valid, so the slice spans the largest one.
-	uint32_t maxIndex = 0;
-	for (size_t i = 0; i < (size_t)primCount * 3; i++) maxIndex = std::max( maxIndex, indices[i] );
-	Build( bvhvec4slice( vertices, primCount ? maxIndex + 1 : 0 ), indices, primCount );
+	Build( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
 }
 
 void BVH::Build( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
@@ -1267,52 +1878,2495 @@ void BVH::BuildQuick( const bvhvec4slice& vertices )
 }
 
 // ==== [build.avx] ==================================================================================
+// BuildAVX: Build's tree (the same bins, the same SAH sweep, the same split test), built faster.
+// Build reaches each fragment through primIdx, so after the first few partitions every fragment
+// read is a random access; here the 32-byte fragments themselves are partitioned ('records'), so
+// binning and partitioning stream through memory in order. With AVX2 a bin holds its box in one
+// 8-float register as [-min.xyz, 0, max.xyz, 0]: growing it is a single max, and the three bin
+// indices of a record come from one 4-wide convert. The vertices are read with aligned 16-byte loads,
+// hence the alignment rule. Without AVX2 the same record builder runs with the SSE/scalar helpers.
+
+#if TINYBVH_SSE && defined( __AVX2__ )
+#define TINYBVH_AVX2 1
+#else
+#define TINYBVH_AVX2 0
+#endif
+
+namespace detail {
+
+#if TINYBVH_AVX2
+// BuildAVX's bins: per axis and bin the box and the bounds of the centroid sums, each in one register
+// as [-min.xyz, 0, max.xyz, 0]. The children's bounds then come from the bins, exactly (min and max
+// round nothing), so the partition only moves records.
+template <uint32_t BINS> struct AVXBins
+{
+	__m256 box[3][BINS], cent[3][BINS];
+	uint32_t count[3][BINS];
+	AVXBins()
+	{
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++) box[a][b] = cent[a][b] = _mm256_set1_ps( -1e30f ), count[a][b] = 0;
+	}
+	void Merge( const AVXBins& o )
+	{
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++)
+			box[a][b] = _mm256_max_ps( box[a][b], o.box[a][b] ), cent[a][b] = _mm256_max_ps( cent[a][b], o.cent[a][b] ), count[a][b] += o.count[a][b];
+	}
+	static Box4 ToBox4( __m256 m )
+	{
+		Box4 r;
+		r.bmin = _mm_xor_ps( _mm256_castps256_ps128( m ), _mm_set1_ps( -0.0f ) ), r.bmax = _mm256_extractf128_ps( m, 1 );
+		return r;
+	}
+};
+
+// Half areas of eight packed boxes, extents scaled by inv: an 8x8 transpose gives one register per
+// component (-min.x of all eight, ..., max.z of all eight), then three products and two sums.
+inline void PackedAreas8( const __m256* p, __m256 inv, float* out )
+{
+	const __m256 t0 = _mm256_unpacklo_ps( p[0], p[1] ), t1 = _mm256_unpackhi_ps( p[0], p[1] );
+	const __m256 t2 = _mm256_unpacklo_ps( p[2], p[3] ), t3 = _mm256_unpackhi_ps( p[2], p[3] );
+	const __m256 t4 = _mm256_unpacklo_ps( p[4], p[5] ), t5 = _mm256_unpackhi_ps( p[4], p[5] );
+	const __m256 t6 = _mm256_unpacklo_ps( p[6], p[7] ), t7 = _mm256_unpackhi_ps( p[6], p[7] );
+	const __m256 s0 = _mm256_shuffle_ps( t0, t2, _MM_SHUFFLE( 1, 0, 1, 0 ) ), s4 = _mm256_shuffle_ps( t4, t6, _MM_SHUFFLE( 1, 0, 1, 0 ) );
+	const __m256 s1 = _mm256_shuffle_ps( t0, t2, _MM_SHUFFLE( 3, 2, 3, 2 ) ), s5 = _mm256_shuffle_ps( t4, t6, _MM_SHUFFLE( 3, 2, 3, 2 ) );
+	const __m256 s2 = _mm256_shuffle_ps( t1, t3, _MM_SHUFFLE( 1, 0, 1, 0 ) ), s6 = _mm256_shuffle_ps( t5, t7, _MM_SHUFFLE( 1, 0, 1, 0 ) );
+	const __m256 ex = _mm256_mul_ps( _mm256_add_ps( _mm256_permute2f128_ps( s0, s4, 0x31 ), _mm256_permute2f128_ps( s0, s4, 0x20 ) ), inv );
+	const __m256 ey = _mm256_mul_ps( _mm256_add_ps( _mm256_permute2f128_ps( s1, s5, 0x31 ), _mm256_permute2f128_ps( s1, s5, 0x20 ) ), inv );
+	const __m256 ez = _mm256_mul_ps( _mm256_add_ps( _mm256_permute2f128_ps( s2, s6, 0x31 ), _mm256_permute2f128_ps( s2, s6, 0x20 ) ), inv );
+	_mm256_storeu_ps( out, _mm256_add_ps( _mm256_add_ps( _mm256_mul_ps( ex, ey ), _mm256_mul_ps( ey, ez ) ), _mm256_mul_ps( ez, ex ) ) );
+}
+#endif
+
+template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHNode& node, bool mayFork ) const
+{
+	float smin[3], scale[3];
+	AxisScales( t.cent, BINS, smin, scale );
+#if TINYBVH_AVX2
+	AVXBins<BINS> packed;
+	BinNode( t, mayFork, packed, [&]( uint32_t first, uint32_t count, AVXBins<BINS>& out ) {
+		const BVH::Fragment* rec = frag + first;
+		const __m256 keep = _mm256_castsi256_ps( _mm256_setr_epi32( -1, -1, -1, 0, -1, -1, -1, 0 ) );
+		const __m256 flipMin = _mm256_setr_ps( -0.0f, -0.0f, -0.0f, 0, 0, 0, 0, 0 );
+		const __m128 vmin = _mm_setr_ps( smin[0], smin[1], smin[2], 0 ), vscale = _mm_setr_ps( scale[0], scale[1], scale[2], 0 );
+		const __m128i maxBin = _mm_set1_epi32( (int)BINS - 1 );
+		auto bin = [&]( AVXBins<BINS>& B, const BVH::Fragment& f ) {
+			const __m256 r = _mm256_and_ps( _mm256_loadu_ps( &f.bmin.x ), keep );
+			const __m128 c = _mm_add_ps( _mm256_castps256_ps128( r ), _mm256_extractf128_ps( r, 1 ) );
+			const __m128i bi = _mm_min_epi32( _mm_cvttps_epi32( _mm_mul_ps( _mm_sub_ps( c, vmin ), vscale ) ), maxBin );
+			const __m256 v = _mm256_xor_ps( r, flipMin ), vc = _mm256_insertf128_ps( _mm256_castps128_ps256( _mm_xor_ps( c, _mm_set1_ps( -0.0f ) ) ), c, 1 );
+			const uint32_t b0 = (uint32_t)_mm_cvtsi128_si32( bi ), b1 = (uint32_t)_mm_extract_epi32( bi, 1 ), b2 = (uint32_t)_mm_extract_epi32( bi, 2 );
+			B.box[0][b0] = _mm256_max_ps( B.box[0][b0], v ), B.cent[0][b0] = _mm256_max_ps( B.cent[0][b0], vc ), B.count[0][b0]++;
+			B.box[1][b1] = _mm256_max_ps( B.box[1][b1], v ), B.cent[1][b1] = _mm256_max_ps( B.cent[1][b1], vc ), B.count[1][b1]++;
+			B.box[2][b2] = _mm256_max_ps( B.box[2][b2], v ), B.cent[2][b2] = _mm256_max_ps( B.cent[2][b2], vc ), B.count[2][b2]++;
+		};
+		if (count < 512) { for (uint32_t i = 0; i < count; i++) bin( out, rec[i] ); return; }
+		// Big ranges: a second set for the odd records. Neighbours often share a bin, and with one
+		// set every update would wait for the previous one to go through memory.
+		AVXBins<BINS> odd;
+		uint32_t i = 0;
+		for (; i + 1 < count; i += 2) bin( out, rec[i] ), bin( odd, rec[i + 1] );
+		if (i < count) bin( out, rec[i] );
+		out.Merge( odd );
+	} );
+	// The SAH sweep of SweepBins on the packed bins: prefix and suffix boxes are one max per bin, and
+	// their areas are computed eight at a time (PackedAreas8). The same costs as SweepBins up to rounding.
+	Split s;
+	s.bins = BINS;
+	const bvhvec3 ext = node.aabbMax - node.aabbMin;
+	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
+	if (!( maxExt > 0 )) return s;  // all primitives at one point: a leaf
+	const __m256 inv8 = _mm256_set1_ps( 1.0f / maxExt );
+	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, f4_set( 1.0f / maxExt ) );
+	float bestCost = cint * (float)t.count * area;  // cost of a leaf
+	enum { PADDED = ( BINS + 7 ) & ~7u };
+	__m256 L[PADDED], R[PADDED];
+	float areaL[PADDED], areaR[PADDED];
+	uint32_t nL[PADDED], nR[PADDED];
+	const __m256 empty = _mm256_set1_ps( -1e30f );
+	for (uint32_t b = BINS; b < PADDED; b++) L[b] = R[b] = empty;
+	for (int a = 0; a < 3; a++) if (scale[a] > 0)
+	{
+		__m256 acc = empty;
+		uint32_t n = 0;
+		for (uint32_t b = 0; b < BINS; b++) acc = L[b] = _mm256_max_ps( acc, packed.box[a][b] ), nL[b] = n += packed.count[a][b];
+		acc = empty, n = 0;
+		for (uint32_t b = BINS; b-- > 0;) acc = R[b] = _mm256_max_ps( acc, packed.box[a][b] ), nR[b] = n += packed.count[a][b];
+		for (uint32_t g = 0; g < PADDED; g += 8) PackedAreas8( L + g, inv8, areaL + g ), PackedAreas8( R + g, inv8, areaR + g );
+		for (uint32_t b = 1; b < BINS; b++)
+		{
+			if (nL[b - 1] == 0 || nR[b] == 0) continue;
+			const float cost = ctrav * area + cint * ( areaL[b - 1] * (float)nL[b - 1] + areaR[b] * (float)nR[b] );
+			if (cost < bestCost) bestCost = cost, s.axis = a, s.bin = b, s.smin = smin[a], s.scale = scale[a], s.lbox = AVXBins<BINS>::ToBox4( L[b - 1] ), s.rbox = AVXBins<BINS>::ToBox4( R[b] );
+		}
+	}
+	if (s.axis >= 0)
+	{
+		__m256 lc = empty, rc = empty;
+		for (uint32_t b = 0; b < BINS; b++)
+			if (b < s.bin) lc = _mm256_max_ps( lc, packed.cent[s.axis][b] ); else rc = _mm256_max_ps( rc, packed.cent[s.axis][b] );
+		s.lcent = AVXBins<BINS>::ToBox4( lc ), s.rcent = AVXBins<BINS>::ToBox4( rc ), s.bounds = true;
+	}
+	return s;
+#else
+	Bins<BINS> bins;
+	BinNode( t, mayFork, bins, [&]( uint32_t first, uint32_t count, Bins<BINS>& out ) {
+		const BVH::Fragment* rec = frag + first;
+		const f4 vmin = f4_load4( smin[0], smin[1], smin[2], 0 ), vscale = f4_load4( scale[0], scale[1], scale[2], 0 );
+		for (uint32_t i = 0; i < count; i++)
+		{
+			const f4 lo = f4_load3( &rec[i].bmin.x ), hi = f4_load3( &rec[i].bmax.x );
+			float pos[4];
+			f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), vmin ), vscale ) );
+			for (int a = 0; a < 3; a++)
+			{
+				const uint32_t b = std::min( (uint32_t)pos[a], BINS - 1 );
+				out.box[a][b].Grow( lo, hi ), out.count[a][b]++;
+			}
+		}
+	} );
+	return SweepBins( t, node, bins, smin, scale );
+#endif
+}
+
+// Partition of the records themselves (Hoare: swaps only misplaced pairs). The same split test as
+// Partition, so the same primitives go left; only their order inside a child can differ.
+inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent ) const
+{
+	BVH::Fragment* rec = frag + t.first;
+	const int a = s.axis;
+	uint32_t leftCount;
+	if (s.median)
+	{
+		leftCount = t.count / 2;
+		std::nth_element( rec, rec + leftCount, rec + t.count, [a]( const BVH::Fragment& x, const BVH::Fragment& y ) {
+			const float sx = x.bmin[a] + x.bmax[a], sy = y.bmin[a] + y.bmax[a];
+			return sx < sy || ( sx == sy && x.primIdx < y.primIdx );
+		} );
+	}
+	else
+	{
+		auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[a] + f.bmax[a], s.smin, s.scale, s.bins ) < s.bin; };
+		uint32_t i = 0, j = t.count;
+		while (true)
+		{
+			while (i < j && goesLeft( rec[i] )) i++;
+			while (i < j && !goesLeft( rec[j - 1] )) j--;
+			if (i + 1 >= j) break;
+			std::swap( rec[i], rec[j - 1] );
+			i++, j--;
+		}
+		leftCount = i;
+		if (s.bounds)
+		{
+			lbox = s.lbox, rbox = s.rbox, lcent = s.lcent, rcent = s.rcent;
+			return leftCount;
+		}
+	}
+	for (uint32_t i = 0; i < t.count; i++)
+	{
+		const f4 lo = f4_load3( &rec[i].bmin.x ), hi = f4_load3( &rec[i].bmax.x ), c = f4_add( lo, hi );
+		if (i < leftCount) lbox.Grow( lo, hi ), lcent.Grow( c, c ); else rbox.Grow( lo, hi ), rcent.Grow( c, c );
+	}
+	return leftCount;
+}
+
+// Fragments (bvh.fragment, per primitive, as Prepare makes them) and the records: the usable ones,
+// in primitive order. Two passes over threads: boxes and per-chunk counts, then the compaction.
+inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t threads, Box4& rootCent, BVH::Fragment*& rec )
+{
+	const uint32_t n = in.primCount;
+	struct Part { Box4 box, cent; uint32_t valid = 0, offset = 0; } parts[64];
+	auto chunk = [&]( uint32_t ti, uint32_t& a, uint32_t& b ) {
+		a = (uint32_t)( (uint64_t)n * ti / threads ), b = (uint32_t)( (uint64_t)n * ( ti + 1 ) / threads );
+	};
+	Fork( threads, [&]( uint32_t ti ) {
+		uint32_t a, b;
+		chunk( ti, a, b );
+		Part& part = parts[ti];
+		for (uint32_t i = a; i < b; i++)
+		{
+			BVH::Fragment& f = bvh.fragment[i];
+			f.primIdx = i, f.clipped = 0;
+#if TINYBVH_AVX2
+			uint32_t i0 = i * 3, i1 = i0 + 1, i2 = i0 + 2;
+			bool ok = true;
+			if (in.indices)
+			{
+				i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];
+				ok = i0 < in.verts.count && i1 < in.verts.count && i2 < in.verts.count;
+			}
+			__m128 lo = _mm_set1_ps( 1e30f ), hi = _mm_set1_ps( -1e30f );
+			if (ok)
+			{
+				const __m128 v0 = _mm_load_ps( &in.verts[i0].x ), v1 = _mm_load_ps( &in.verts[i1].x ), v2 = _mm_load_ps( &in.verts[i2].x );
+				const __m128 sign = _mm_set1_ps( -0.0f ), limit = _mm_set1_ps( 1e37f );
+				const __m128 usable = _mm_and_ps( _mm_and_ps( _mm_cmple_ps( _mm_andnot_ps( sign, v0 ), limit ),
+					_mm_cmple_ps( _mm_andnot_ps( sign, v1 ), limit ) ), _mm_cmple_ps( _mm_andnot_ps( sign, v2 ), limit ) );
+				ok = ( _mm_movemask_ps( usable ) & 7 ) == 7;  // false for NaN too
+				lo = _mm_min_ps( _mm_min_ps( v0, v1 ), v2 ), hi = _mm_max_ps( _mm_max_ps( v0, v1 ), v2 );
+			}
+			if (!ok) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
+			const __m128 w0 = _mm_castsi128_ps( _mm_setr_epi32( -1, -1, -1, 0 ) );
+			lo = _mm_and_ps( lo, w0 ), hi = _mm_and_ps( hi, w0 );
+			_mm_storeu_ps( &f.bmin.x, _mm_or_ps( lo, _mm_castsi128_ps( _mm_setr_epi32( 0, 0, 0, (int)i ) ) ) );
+			_mm_storeu_ps( &f.bmax.x, hi );
+			const f4 c = f4_add( lo, hi );
+			part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
+#else
+			if (!PrimitiveBox( in, i, f.bmin, f.bmax )) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
+			const f4 lo = f4_load3( &f.bmin.x ), hi = f4_load3( &f.bmax.x ), c = f4_add( lo, hi );
+			part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
+#endif
+		}
+	} );
+	Box4 box;
+	uint32_t valid = 0;
+	for (uint32_t ti = 0; ti < threads; ti++) box.Grow( parts[ti].box ), rootCent.Grow( parts[ti].cent ), parts[ti].offset = valid, valid += parts[ti].valid;
+	bvh.idxCount = valid;
+	bvh.aabbMin = box.Min(), bvh.aabbMax = box.Max();
+	if (valid == 0) return true;
+	rec = (BVH::Fragment*)bvh.Allocate( (size_t)valid * sizeof( BVH::Fragment ) );
+	if (!rec) { bvh.idxCount = 0; return false; }
+	Fork( threads, [&]( uint32_t ti ) {
+		uint32_t a, b, o = parts[ti].offset;
+		chunk( ti, a, b );
+		for (uint32_t i = a; i < b; i++) if (bvh.fragment[i].bmin.x <= bvh.fragment[i].bmax.x) rec[o++] = bvh.fragment[i];
+	} );
+	return true;
+}
+
+// Shared by BuildAVX and BuildHQ: the rule that makes aligned vertex loads safe.
+inline bool Builder::AlignedVertices( BVH& bvh, const bvhvec4slice& v, const char* who )
+{
+	if (v.count == 0 || ( ( (uintptr_t)v.data & 15 ) == 0 && ( v.stride & 15 ) == 0 )) return true;
+	char msg[160];
+	snprintf( msg, sizeof( msg ), "%s: vertices must be 16-byte aligned with a stride that is a multiple of 16 (stride %u)", who, v.stride );
+	bvh.Release(), bvh.Fail( msg );
+	return false;
+}
+
+inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
+{
+	if (!AlignedVertices( bvh, in.verts, "BVH::BuildAVX" )) return;
+	uint32_t threads;
+	Box4 rootCent;
+	BVH::Fragment* rec = nullptr;
+	if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { PrepareRecords( bvh, in, th, rc, rec ); } ))
+	{
+		bvh.Free( rec );
+		return;
+	}
+	Builder b{ bvh, rec, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
+	b.avx = true;
+	b.Run( rootCent, bvh.idxCount );
+	const uint32_t n = bvh.idxCount;
+	Fork( threads, [&]( uint32_t ti ) {
+		const uint32_t a = (uint32_t)( (uint64_t)n * ti / threads ), e = (uint32_t)( (uint64_t)n * ( ti + 1 ) / threads );
+		for (uint32_t i = a; i < e; i++) bvh.primIdx[i] = rec[i].primIdx;
+	} );
+	bvh.Free( rec );
+	Finish( bvh );
+}
+
+} // namespace detail
+
+void BVH::BuildAVX( const bvhvec4* vertices, uint32_t primCount ) { BuildAVX( bvhvec4slice( vertices, primCount * 3 ) ); }
+
+void BVH::BuildAVX( const bvhvec4slice& vertices )
+{
+	detail::BuildInput in;
+	in.verts = vertices, in.primCount = vertices.count / 3;
+	detail::Builder::BuildAVX( *this, in );
+}
+
+#ifndef NO_INDEXED_GEOMETRY
+void BVH::BuildAVX( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
+{
+	BuildAVX( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
+}
+
+void BVH::BuildAVX( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
+{
+	detail::BuildInput in;
+	in.verts = vertices, in.indices = indices, in.primCount = primCount;
+	detail::Builder::BuildAVX( *this, in );
+}
+#endif
 
 // ==== [build.sweep] ================================================================================
+// Full-sweep SAH (MacDonald and Booth 1990), the quality baseline of the BVH-quality article: every
+// split between neighbours in centroid order, on all three axes, is evaluated exactly. Primitives
+// are sorted once per axis; a split partitions the three sorted lists stably, so they stay sorted:
+// O(N log N) for the sorts, then O(N) per tree level. The lists and the area scratch are indexed by
+// the node's range and the side flags by primitive, so subtrees on different threads never share an
+// entry and the scheduler of [build.binned] runs it unchanged (the same tree for every thread count).
+// Switched on with BVH::useFullSweep; it then serves every Build overload (BuildQuick ignores it).
+
+namespace detail {
+
+struct SweepState
+{
+	uint32_t* order[3];  // per axis: the primitives of a node's range sorted by centroid sum
+	uint32_t* temp;      // stable-partition scratch, by range
+	float* rightArea;    // sweep scratch, by range
+	uint8_t* side;       // per primitive: 1 when it goes to the right child
+};
+
+// Sort key: centroid sum as an order-preserving integer above, primitive index below (ties).
+inline uint64_t SweepKey( const BVH::Fragment& f, int a, uint32_t prim )
+{
+	const float s = f.bmin[a] + f.bmax[a];
+	uint32_t u;
+	memcpy( &u, &s, 4 );
+	u = ( u & 0x80000000u ) ? ~u : ( u | 0x80000000u );
+	return ( (uint64_t)u << 32 ) | prim;
+}
+
+inline bool Builder::SweepSplitNode( const Task& t, Task& left, Task& right ) const
+{
+	BVH::BVHNode& node = slot[t.node];
+	node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
+	if (t.count < 2) return false;
+	const SweepState& st = *sweep;
+	const bvhvec3 ext = node.aabbMax - node.aabbMin;
+	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
+	if (!( maxExt > 0 )) return false;
+	const f4 inv = f4_set( 1.0f / maxExt );  // relative areas, as in SplitBinned
+	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+	float bestCost = cint * (float)t.count * area;
+	int bestAxis = -1;
+	uint32_t bestPos = 0;
+	float* rightArea = st.rightArea + t.first;
+	auto grow = [&]( Box4& b, uint32_t p ) { b.Grow( f4_load3( &frag[p].bmin.x ), f4_load3( &frag[p].bmax.x ) ); };
+	for (int a = 0; a < 3; a++)
+	{
+		const uint32_t* ord = st.order[a] + t.first;
+		Box4 acc;
+		for (uint32_t i = t.count - 1; i > 0; i--) grow( acc, ord[i] ), rightArea[i] = acc.RelativeHalfArea( inv );
+		acc = Box4();
+		for (uint32_t i = 1; i < t.count; i++)
+		{
+			grow( acc, ord[i - 1] );
+			const float cost = ctrav * area + cint * ( acc.RelativeHalfArea( inv ) * (float)i + rightArea[i] * (float)( t.count - i ) );
+			if (cost < bestCost) bestCost = cost, bestAxis = a, bestPos = i;
+		}
+	}
+	if (bestAxis < 0) return false;
+	if (t.depth >= 32)  // depth limit: object median on the axis of the widest centroid spread
+	{
+		float widest = -1;
+		for (int a = 0; a < 3; a++)
+		{
+			const uint32_t* ord = st.order[a] + t.first;
+			const float spread = ( frag[ord[t.count - 1]].bmin[a] + frag[ord[t.count - 1]].bmax[a] ) - ( frag[ord[0]].bmin[a] + frag[ord[0]].bmax[a] );
+			if (spread > widest) widest = spread, bestAxis = a;
+		}
+		bestPos = t.count / 2;
+	}
+	// partition: flag the sides along the chosen axis, then split the other two lists stably
+	Box4 lbox, rbox;
+	const uint32_t* ord = st.order[bestAxis] + t.first;
+	for (uint32_t i = 0; i < t.count; i++) st.side[ord[i]] = i >= bestPos, grow( i < bestPos ? lbox : rbox, ord[i] );
+	for (int a = 0; a < 3; a++) if (a != bestAxis)
+	{
+		uint32_t *o = st.order[a] + t.first, *tmp = st.temp + t.first, l = 0, r = bestPos;
+		for (uint32_t i = 0; i < t.count; i++) tmp[st.side[o[i]] ? r++ : l++] = o[i];
+		memcpy( o, tmp, t.count * sizeof( uint32_t ) );
+	}
+	const uint32_t pair = 2 * ( t.first + bestPos );  // slots as in [build.binned]
+	BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
+	l.aabbMin = lbox.Min(), l.aabbMax = lbox.Max(), r.aabbMin = rbox.Min(), r.aabbMax = rbox.Max();
+	node.leftFirst = pair, node.triCount = 0;
+	left.node = pair, left.first = t.first, left.count = bestPos, left.depth = t.depth + 1;
+	right.node = pair + 1, right.first = t.first + bestPos, right.count = t.count - bestPos, right.depth = t.depth + 1;
+	return true;
+}
+
+inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
+{
+	uint32_t threads;
+	Box4 rootCent;
+	if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
+	const uint32_t n = bvh.idxCount;
+	SweepState st;
+	uint32_t* lists = (uint32_t*)bvh.Allocate( (size_t)n * 5 * sizeof( uint32_t ) + bvh.triCount );
+	uint64_t* keys = lists ? (uint64_t*)bvh.Allocate( (size_t)n * 3 * sizeof( uint64_t ) ) : nullptr;
+	if (!keys) { bvh.Free( lists ), bvh.idxCount = 0, Finish( bvh ); return; }  // reported
+	st.order[0] = lists, st.order[1] = lists + n, st.order[2] = lists + 2 * (size_t)n, st.temp = lists + 3 * (size_t)n;
+	st.rightArea = (float*)( lists + 4 * (size_t)n ), st.side = (uint8_t*)( lists + 5 * (size_t)n );
+	// the three sorts, on up to three threads
+	const uint32_t sortThreads = std::min( threads, 3u );
+	Fork( sortThreads, [&]( uint32_t ti ) {
+		for (uint32_t a = ti; a < 3; a += sortThreads)
+		{
+			uint64_t* k = keys + (size_t)a * n;
+			for (uint32_t i = 0; i < n; i++) k[i] = SweepKey( bvh.fragment[bvh.primIdx[i]], (int)a, bvh.primIdx[i] );
+			std::sort( k, k + n );
+			for (uint32_t i = 0; i < n; i++) st.order[a][i] = (uint32_t)k[i];
+		}
+	} );
+	bvh.Free( keys );
+	Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
+	b.sweep = &st;
+	b.Run( rootCent, n );
+	memcpy( bvh.primIdx, st.order[0], (size_t)n * sizeof( uint32_t ) );  // any list: each leaf's range holds its primitives
+	bvh.Free( lists );
+	Finish( bvh );
+}
+
+} // namespace detail
+
 
 // ==== [build.sbvh] =================================================================================
+// BuildHQ: SBVH (Stich, Friedrich, Dietrich 2009, "Spatial Splits in Bounding Volume Hierarchies").
+// Each node weighs a leaf, the best binned object split (centroid bins, as Build) and, when the two
+// children of that object split overlap by more than alpha = 1e-5 of the root's area (the paper's
+// test), the best spatial split: the node's box is cut into equal slabs on each axis, every
+// reference is clipped into each slab it spans (the triangle itself is clipped, then intersected with
+// the reference's box, so repeated splits stay tight), and references are counted where they enter
+// and leave. A chosen spatial split is followed by reference unsplitting (section 4.4 of the paper):
+// a straddling reference goes to one side only when that is cheaper than duplicating it.
+//
+// Memory: every node owns the reference slots [first, limit): its references at the front, the rest
+// its split budget. A spatial split may only add as many references as its budget; the children share
+// what is left in proportion to their sizes, so the whole tree has at most (1 + hqSlack) x primitives
+// references, all in one array allocated up front. Ranges are disjoint, so the scheduler of
+// [build.binned] builds subtrees on all threads; node pairs come from an atomic counter and the final
+// depth-first pack (plus the leaf compaction below) gives the same tree for every thread count.
+// hqbvhbins sets the bins of both split kinds (2..128); hqHalfBins gives odd levels one bin more (the
+// "half bin counts" of the BVH-quality article). Beyond depth 32 the object median is used, as in Build.
+
+namespace detail {
+
+struct SpatialState
+{
+	BuildInput in;                       // the triangles, for clipping
+	BVH::Fragment* ref;                  // the references (primIdx, box of the part in this subtree)
+	std::atomic<uint32_t> nextSlot{ 2 };  // node pairs in the scratch array
+	double minOverlap = 0;               // alpha x root half area
+	uint32_t bins = HQBVHBINS;
+	bool halfBins = false;
+};
+
+enum { HQ_MAX_BINS = 129 };
+
+struct HQBins
+{
+	Box4 obj[3][HQ_MAX_BINS], sp[3][HQ_MAX_BINS];
+	uint32_t objCount[3][HQ_MAX_BINS], enter[3][HQ_MAX_BINS], exit[3][HQ_MAX_BINS];
+	void Clear( uint32_t nb )
+	{
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < nb; b++)
+			obj[a][b] = sp[a][b] = Box4(), objCount[a][b] = enter[a][b] = exit[a][b] = 0;
+	}
+	void Merge( const HQBins& o, uint32_t nb )
+	{
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < nb; b++)
+		{
+			obj[a][b].Grow( o.obj[a][b] ), sp[a][b].Grow( o.sp[a][b] );
+			objCount[a][b] += o.objCount[a][b], enter[a][b] += o.enter[a][b], exit[a][b] += o.exit[a][b];
+		}
+	}
+};
+
+inline void TriangleOf( const BuildInput& in, uint32_t prim, bvhvec3 v[3] )
+{
+	uint32_t i0 = prim * 3, i1 = i0 + 1, i2 = i0 + 2;
+	if (in.indices) i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];  // checked by Prepare
+	v[0] = bvhvec3( in.verts[i0] ), v[1] = bvhvec3( in.verts[i1] ), v[2] = bvhvec3( in.verts[i2] );
+}
+
+// Box of the part of the triangle of r between lo and hi on axis a, intersected with r's box. Empty
+// (lo.x > hi.x) when rounding leaves nothing.
+inline Box4 ClipReference( const BuildInput& in, const BVH::Fragment& r, int a, float lo, float hi )
+{
+	bvhvec3 v[3];
+	TriangleOf( in, r.primIdx, v );
+	bvhvec3 bmin( 1e30f ), bmax( -1e30f );
+	auto add = [&]( const bvhvec3& p ) { bmin = tinybvh_min( bmin, p ), bmax = tinybvh_max( bmax, p ); };
+	for (int i = 0; i < 3; i++)
+	{
+		const bvhvec3 &p = v[i], &q = v[i == 2 ? 0 : i + 1];
+		if (p[a] >= lo && p[a] <= hi) add( p );
+		for (const float c : { lo, hi }) if (( p[a] < c && q[a] > c ) || ( p[a] > c && q[a] < c ))
+		{
+			const float t = ( c - p[a] ) / ( q[a] - p[a] );
+			bvhvec3 x = p + ( q - p ) * t;
+			x[a] = c;
+			add( x );
+		}
+	}
+	bmin = tinybvh_max( bmin, r.bmin ), bmax = tinybvh_min( bmax, r.bmax );
+	bmin[a] = std::max( bmin[a], lo ), bmax[a] = std::min( bmax[a], hi );
+	Box4 b;
+	if (bmin.x <= bmax.x && bmin.y <= bmax.y && bmin.z <= bmax.z)
+		b.bmin = f4_load4( bmin.x, bmin.y, bmin.z, 0 ), b.bmax = f4_load4( bmax.x, bmax.y, bmax.z, 0 );
+	return b;
+}
+
+inline bool Empty( const Box4& b ) { return b.Min().x > b.Max().x; }
+inline void StoreBox( BVH::Fragment& f, const Box4& b ) { f.bmin = b.Min(), f.bmax = b.Max(); }
+
+inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, bool mayFork ) const
+{
+	BVH::BVHNode& node = slot[t.node];
+	node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
+	if (t.count < 2) return false;
+	const SpatialState& st = *spatial;
+	BVH::Fragment* ref = st.ref + t.first;
+	const uint32_t count = t.count, slack = t.limit - t.first - count;
+	const bvhvec3 ext = node.aabbMax - node.aabbMin;
+	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
+	if (!( maxExt > 0 )) return false;
+	const f4 inv = f4_set( 1.0f / maxExt );  // relative areas, as in SplitBinned
+	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+	const uint32_t nb = st.bins + ( st.halfBins && ( t.depth & 1 ) ? 1 : 0 );
+	HQBins bins;
+	bins.Clear( nb );
+	// Fills bins over the node's references with binRange( first, count, bins ); on all threads at the
+	// top of the tree (partial bins allocated through the context, merged in thread order).
+	auto binAll = [&]( auto&& binRange ) {
+		const uint32_t forkThreads = ( mayFork && count >= 65536 && threads > 1 ) ? threads : 1;
+		HQBins* part = forkThreads > 1 ? (HQBins*)bvh.Allocate( forkThreads * sizeof( HQBins ) ) : nullptr;
+		if (!part) { binRange( 0, count, bins ); return; }
+		Fork( forkThreads, [&]( uint32_t ti ) {
+			const uint32_t a = (uint32_t)( (uint64_t)count * ti / forkThreads ), b = (uint32_t)( (uint64_t)count * ( ti + 1 ) / forkThreads );
+			part[ti].Clear( nb ), binRange( a, b - a, part[ti] );
+		} );
+		for (uint32_t ti = 0; ti < forkThreads; ti++) bins.Merge( part[ti], nb );
+		bvh.Free( part );
+	};
+	// object split: centroid bins, as Build
+	float smin[3], scale[3];
+	AxisScales( t.cent, nb, smin, scale );
+	binAll( [&]( uint32_t first, uint32_t n, HQBins& out ) {
+		for (uint32_t i = first; i < first + n; i++)
+		{
+			const f4 lo = f4_load3( &ref[i].bmin.x ), hi = f4_load3( &ref[i].bmax.x );
+			float pos[4];
+			f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), f4_load4( smin[0], smin[1], smin[2], 0 ) ), f4_load4( scale[0], scale[1], scale[2], 0 ) ) );
+			for (int a = 0; a < 3; a++)
+			{
+				const uint32_t b = std::min( (uint32_t)pos[a], nb - 1 );
+				out.obj[a][b].Grow( lo, hi ), out.objCount[a][b]++;
+			}
+		}
+	} );
+	float bestCost = cint * (float)count * area;  // a leaf
+	int objAxis = -1, spAxis = -1;
+	uint32_t objBin = 0, spBin = 0;
+	Box4 objL, objR;
+	float leftArea[HQ_MAX_BINS];
+	uint32_t leftCount[HQ_MAX_BINS];
+	Box4 leftBox[HQ_MAX_BINS];
+	for (int a = 0; a < 3; a++) if (scale[a] > 0)
+	{
+		Box4 acc;
+		uint32_t n = 0;
+		for (uint32_t b = 0; b < nb - 1; b++)
+			acc.Grow( bins.obj[a][b] ), n += bins.objCount[a][b], leftBox[b] = acc, leftArea[b] = n ? acc.RelativeHalfArea( inv ) : 0, leftCount[b] = n;
+		acc = Box4(), n = 0;
+		for (uint32_t b = nb - 1; b > 0; b--)
+		{
+			acc.Grow( bins.obj[a][b] ), n += bins.objCount[a][b];
+			if (n == 0 || leftCount[b - 1] == 0) continue;
+			const float cost = ctrav * area + cint * ( leftArea[b - 1] * (float)leftCount[b - 1] + acc.RelativeHalfArea( inv ) * (float)n );
+			if (cost < bestCost) bestCost = cost, objAxis = a, objBin = b, objL = leftBox[b - 1], objR = acc;
+		}
+	}
+	// spatial split: tried when the object split's children overlap noticeably (or there is none)
+	uint32_t spLeft = 0, spRight = 0;
+	Box4 spL, spR;
+	float spScale[3] = { 0, 0, 0 };
+	bool trySpatial = slack > 0 && t.depth < 32;
+	if (trySpatial && objAxis >= 0)
+	{
+		Box4 overlap;
+		overlap.bmin = f4_max( objL.bmin, objR.bmin ), overlap.bmax = f4_min( objL.bmax, objR.bmax );
+		trySpatial = HalfArea( overlap.Min(), overlap.Max() ) > st.minOverlap;
+	}
+	const bvhvec3 nmin = node.aabbMin;
+	auto spatialBin = [&]( int a, float x ) {
+		const float p = ( x - nmin[a] ) * spScale[a];
+		return p > 0 ? std::min( (uint32_t)p, nb - 1 ) : 0u;
+	};
+	auto plane = [&]( int a, uint32_t b ) { return nmin[a] + ext[a] / (float)nb * (float)b; };  // left side of bin b
+	if (trySpatial)
+	{
+		for (int a = 0; a < 3; a++)
+		{
+			const float s = (float)nb / ext[a];
+			spScale[a] = ( ext[a] > 0 && std::isfinite( s ) ) ? s : 0;
+		}
+		binAll( [&]( uint32_t first, uint32_t n, HQBins& out ) {
+			for (uint32_t i = first; i < first + n; i++) for (int a = 0; a < 3; a++) if (spScale[a] > 0)
+			{
+				const BVH::Fragment& r = ref[i];
+				const uint32_t b0 = spatialBin( a, r.bmin[a] ), b1 = spatialBin( a, r.bmax[a] );
+				out.enter[a][b0]++, out.exit[a][b1]++;
+				if (b0 == b1) { out.sp[a][b0].Grow( f4_load3( &r.bmin.x ), f4_load3( &r.bmax.x ) ); continue; }
+				for (uint32_t b = b0; b <= b1; b++)
+					out.sp[a][b].Grow( ClipReference( st.in, r, a, b == b0 ? r.bmin[a] : plane( a, b ), b == b1 ? r.bmax[a] : plane( a, b + 1 ) ) );
+			}
+		} );
+		for (int a = 0; a < 3; a++) if (spScale[a] > 0)
+		{
+			Box4 acc;
+			uint32_t n = 0;
+			for (uint32_t b = 0; b < nb - 1; b++)
+				acc.Grow( bins.sp[a][b] ), n += bins.enter[a][b], leftBox[b] = acc, leftArea[b] = n ? acc.RelativeHalfArea( inv ) : 0, leftCount[b] = n;
+			acc = Box4(), n = 0;
+			for (uint32_t b = nb - 1; b > 0; b--)
+			{
+				acc.Grow( bins.sp[a][b] ), n += bins.exit[a][b];
+				if (n == 0 || leftCount[b - 1] == 0 || leftCount[b - 1] + n > count + slack) continue;
+				const float cost = ctrav * area + cint * ( leftArea[b - 1] * (float)leftCount[b - 1] + acc.RelativeHalfArea( inv ) * (float)n );
+				if (cost < bestCost) bestCost = cost, spAxis = a, spBin = b, spL = leftBox[b - 1], spR = acc, spLeft = leftCount[b - 1], spRight = n;
+			}
+		}
+	}
+	if (objAxis < 0 && spAxis < 0) return false;  // a leaf is cheapest
+	// partition: the left child's references end up in [0, nl), the right child's in [nl, nl + nr)
+	uint32_t nl = 0, nr = 0;
+	auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[objAxis] + f.bmax[objAxis], smin[objAxis], scale[objAxis], nb ) < objBin; };
+	if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
+	{
+		const int a = LongestAxis( t.cent );
+		nl = count / 2, nr = count - nl;
+		std::nth_element( ref, ref + nl, ref + count, [a]( const BVH::Fragment& x, const BVH::Fragment& y ) {
+			const float sx = x.bmin[a] + x.bmax[a], sy = y.bmin[a] + y.bmax[a];
+			return sx < sy || ( sx == sy && x.primIdx < y.primIdx );
+		} );
+	}
+	else if (spAxis < 0)
+	{
+		uint32_t i = 0, j = count;
+		while (true)
+		{
+			while (i < j && goesLeft( ref[i] )) i++;
+			while (i < j && !goesLeft( ref[j - 1] )) j--;
+			if (i + 1 >= j) break;
+			std::swap( ref[i], ref[j - 1] );
+			i++, j--;
+		}
+		nl = i, nr = count - i;
+	}
+	else
+	{
+		// three groups by the bins a reference spans: [left only | straddling | right only]
+		const int a = spAxis;
+		uint32_t lo = 0, mid = 0, hi = count;
+		while (mid < hi)
+		{
+			const BVH::Fragment& r = ref[mid];
+			const uint32_t b0 = spatialBin( a, r.bmin[a] ), b1 = spatialBin( a, r.bmax[a] );
+			if (b1 < spBin) std::swap( ref[lo++], ref[mid++] );
+			else if (b0 >= spBin) std::swap( ref[mid], ref[--hi] );
+			else mid++;
+		}
+		// unsplitting: each straddler goes left (code 0), right (2) or to both sides, clipped (1)
+		const float pos = plane( a, spBin );
+		uint32_t dup = 0;
+		for (uint32_t i = lo; i < hi; i++)
+		{
+			BVH::Fragment& r = ref[i];
+			Box4 b;
+			b.Grow( f4_load3( &r.bmin.x ), f4_load3( &r.bmax.x ) );
+			Box4 l = spL, rr = spR;
+			l.Grow( b ), rr.Grow( b );
+			const float aL = spL.RelativeHalfArea( inv ), aR = spR.RelativeHalfArea( inv );
+			const float cSplit = aL * (float)spLeft + aR * (float)spRight;
+			const float cLeft = l.RelativeHalfArea( inv ) * (float)spLeft + aR * (float)( spRight - 1 );
+			const float cRight = aL * (float)( spLeft - 1 ) + rr.RelativeHalfArea( inv ) * (float)spRight;
+			uint32_t code = 1;
+			Box4 partL, partR;
+			if (dup < slack && cSplit <= cLeft && cSplit <= cRight)
+			{
+				partL = ClipReference( st.in, r, a, r.bmin[a], pos ), partR = ClipReference( st.in, r, a, pos, r.bmax[a] );
+				if (Empty( partL )) code = 2; else if (Empty( partR )) code = 0;
+			}
+			else code = cLeft <= cRight ? 0 : 2;
+			if (code == 0) spL = l, spRight--;
+			else if (code == 2) spR = rr, spLeft--;
+			else StoreBox( r, partL ), ref[count + dup++] = r, StoreBox( ref[count + dup - 1], partR );
+			r.clipped = code;  // scratch, reset below
+		}
+		// order the straddlers [left | both | right]; the right parts of 'both' already sit after count
+		uint32_t sl = lo, sm = lo, sh = hi;
+		while (sm < sh)
+		{
+			const uint32_t code = ref[sm].clipped;
+			if (code == 0) std::swap( ref[sl++], ref[sm++] );
+			else if (code == 2) std::swap( ref[sm], ref[--sh] );
+			else sm++;
+		}
+		nl = sh, nr = count + dup - sh;  // right: [right only straddlers | right only | right parts]
+		for (uint32_t i = lo; i < hi; i++) ref[i].clipped = 0;
+	}
+	if (nl == 0 || nr == 0) return false;  // rounding left one side empty: stay a leaf (references intact)
+	// share the remaining budget, then move the right block to its place
+	const uint32_t remaining = slack - ( nl + nr - count );
+	const uint32_t slackL = (uint32_t)( (uint64_t)remaining * nl / ( nl + nr ) );
+	if (slackL) memmove( ref + nl + slackL, ref + nl, (size_t)nr * sizeof( BVH::Fragment ) );
+	Box4 lbox, rbox;
+	left.cent = Box4(), right.cent = Box4();
+	for (uint32_t i = 0; i < nl; i++)
+	{
+		const f4 lo = f4_load3( &ref[i].bmin.x ), hi = f4_load3( &ref[i].bmax.x ), c = f4_add( lo, hi );
+		lbox.Grow( lo, hi ), left.cent.Grow( c, c );
+	}
+	for (uint32_t i = nl + slackL; i < nl + slackL + nr; i++)
+	{
+		const f4 lo = f4_load3( &ref[i].bmin.x ), hi = f4_load3( &ref[i].bmax.x ), c = f4_add( lo, hi );
+		rbox.Grow( lo, hi ), right.cent.Grow( c, c );
+	}
+	const uint32_t pair = spatial->nextSlot.fetch_add( 2 );
+	BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
+	l.aabbMin = lbox.Min(), l.aabbMax = lbox.Max(), r.aabbMin = rbox.Min(), r.aabbMax = rbox.Max();
+	node.leftFirst = pair, node.triCount = 0;
+	left.node = pair, left.first = t.first, left.count = nl, left.depth = t.depth + 1, left.limit = t.first + nl + slackL;
+	right.node = pair + 1, right.first = t.first + nl + slackL, right.count = nr, right.depth = t.depth + 1, right.limit = t.limit;
+	return true;
+}
+
+inline void Builder::BuildSpatial( BVH& bvh, const BuildInput& in )
+{
+	const float slackFraction = bvh.hqSlack >= 0 ? std::min( bvh.hqSlack, 4.0f ) : 0.0f;  // NaN: 0
+	const uint64_t extra64 = (uint64_t)( (double)in.primCount * slackFraction );
+	const uint32_t extra = (uint32_t)std::min<uint64_t>( extra64, in.primCount > 0x7fffffffu ? 0 : 0x7fffffffu - in.primCount );
+	uint32_t threads;
+	Box4 rootCent;
+	if (!Start( bvh, in, in.primCount + extra, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } ))
+	{
+		bvh.refittable = false;
+		return;
+	}
+	bvh.refittable = false;
+	const uint32_t n = bvh.idxCount, limit = n + extra;
+	SpatialState st;
+	st.ref = (BVH::Fragment*)bvh.Allocate( (size_t)limit * sizeof( BVH::Fragment ) );
+	if (!st.ref) { bvh.idxCount = 0, Finish( bvh ); return; }  // reported
+	for (uint32_t i = 0; i < n; i++) st.ref[i] = bvh.fragment[bvh.primIdx[i]];
+	st.in = in, st.bins = std::max( 2u, std::min( bvh.hqbvhbins, (uint32_t)HQ_MAX_BINS - 1 ) ), st.halfBins = bvh.hqHalfBins;
+	st.minOverlap = 1e-5 * HalfArea( bvh.aabbMin, bvh.aabbMax );
+	Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
+	b.spatial = &st, b.capacity = limit;
+	b.Run( rootCent, n );
+	// leaves point into the reference array, which has gaps: gather their primitives in node order
+	uint32_t out = 0;
+	for (uint32_t i = 0; i < bvh.usedNodes; i++) if (i != 1 && bvh.bvhNode[i].isLeaf())
+	{
+		BVH::BVHNode& leaf = bvh.bvhNode[i];
+		for (uint32_t k = 0; k < leaf.triCount; k++) bvh.primIdx[out + k] = st.ref[leaf.leftFirst + k].primIdx;
+		leaf.leftFirst = out, out += leaf.triCount;
+	}
+	bvh.idxCount = out;
+	bvh.Free( st.ref );
+	Finish( bvh );
+}
+
+} // namespace detail
+
+void BVH::BuildHQ( const bvhvec4* vertices, uint32_t primCount ) { BuildHQ( bvhvec4slice( vertices, primCount * 3 ) ); }
+
+void BVH::BuildHQ( const bvhvec4slice& vertices )
+{
+	detail::BuildInput in;
+	in.verts = vertices, in.primCount = vertices.count / 3;
+	detail::Builder::BuildSpatial( *this, in );
+}
+
+#ifndef NO_INDEXED_GEOMETRY
+void BVH::BuildHQ( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
+{
+	BuildHQ( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
+}
+
+void BVH::BuildHQ( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
+{
+	detail::BuildInput in;
+	in.verts = vertices, in.indices = indices, in.primCount = primCount;
+	detail::Builder::BuildSpatial( *this, in );
+}
+#endif
 
 // ==== [refit] ======================================================================================
+// Every producer (the builders, Compact, CombineLeafs, SplitLeafs, ConvertFrom( BVH_Verbose ), Load)
+// packs the nodes depth first with each child pair stored after its parent. One reverse pass over the
+// array therefore meets both children before their parent: no recursion, no stack, and memory is
+// streamed. The pass checks that order as it goes (it is what makes the pass correct) and counts the
+// interior nodes: a packed tree without holes uses exactly 2 * interior + 2 slots (the root, the
+// unused node 1 and one pair per interior node).
+
+namespace detail {
+
+// What needs the internals of BVH and BVH_Verbose beyond building: refit, leaf operations,
+// conversions, files. Declared here, defined in the sections named.
+struct Maintenance
+{
+	// [refit]
+	template <int MODE> static bool RefitPass( BVH& bvh, uint32_t& interior, bool& usable, uint32_t& badNode );
+	static bool Refit( BVH& bvh );
+	// [optimize]
+	static bool Adopt( BVH& bvh, BVH::BVHNode* nodes, uint32_t used, uint32_t* prims, uint32_t refs, uint32_t cap );
+	template <class Source> static bool Pack( BVH& bvh, const Source& src, uint32_t maxSplitPrims, const char* who );
+	static bool CombineLeafs( BVH& bvh, uint32_t maxPrims );
+	static bool ConvertToVerbose( BVH_Verbose& out, const BVH& bvh );
+	static bool Optimize( BVH_Verbose& v, uint32_t iterations, bool extreme, OptimizeProgress progress, void* userdata );
+	// [io]
+	static bool Load( BVH& bvh, const char* fileName, const BuildInput& in );
+};
+
+// Vertex i of a slice as an f4 (w undefined): one 16-byte load when the stride allows it (a stride
+// below 16 could make that load run past the last vertex).
+inline f4 LoadVertex( const bvhvec4slice& v, uint32_t i )
+{
+	const float* p = (const float*)( v.data + (size_t)v.stride * i );
+	return v.stride >= 16 ? f4_load( p ) : f4_load4( p[0], p[1], p[2], 0 );
+}
+
+inline void StoreBox( BVH::BVHNode& n, f4 lo, f4 hi )
+{
+	float a[4], b[4];
+	f4_store( a, lo ), f4_store( b, hi );
+	n.aabbMin = bvhvec3( a[0], a[1], a[2] ), n.aabbMax = bvhvec3( b[0], b[1], b[2] );
+}
+
+// MODE 0: triangles, 1: indexed triangles, 2: custom geometry. Fills interior (the count) and usable
+// (false if a primitive in the tree is now unusable); false at the first node that breaks the
+// parent-before-child order or indexes outside the arrays (badNode).
+template <int MODE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& interior, bool& usable, uint32_t& badNode )
+{
+	BuildInput in;  // the slow path: one primitive at a time, the build's own rules
+	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
+	const uint32_t used = bvh.usedNodes, vertexCount = bvh.verts.count, tris = bvh.triCount, refs = bvh.idxCount;
+	BVH::BVHNode* nodes = bvh.bvhNode;
+	const f4 zero = f4_set( 0 );
+	for (uint32_t i = used; i-- > 0;)
+	{
+		if (i == 1) continue;  // the unused slot
+		BVH::BVHNode& n = nodes[i];
+		f4 lo = f4_set( 1e30f ), hi = f4_set( -1e30f );
+		if (!n.isLeaf())  // interior: the union of its pair, refitted already
+		{
+			const uint32_t c = n.leftFirst;
+			if (c <= i || c + 1 >= used) { badNode = i; return false; }
+			interior++;
+			const float *a = &nodes[c].aabbMin.x, *b = &nodes[c + 1].aabbMin.x;
+			StoreBox( n, f4_min( f4_load3( a ), f4_load3( b ) ), f4_max( f4_load3( a + 4 ), f4_load3( b + 4 ) ) );
+			continue;
+		}
+		if ((uint64_t)n.leftFirst + n.triCount > refs) { badNode = i; return false; }
+		const uint32_t* prim = bvh.primIdx + n.leftFirst;
+		bool fast = MODE != 2;
+		if (MODE != 2)  // leaf of triangles: min/max over the vertices; poison collects NaN and inf
+		{
+			f4 poison = zero;
+			for (uint32_t k = 0; k < n.triCount; k++)
+			{
+				const uint32_t p = prim[k];
+				uint32_t i0 = p * 3, i1 = i0 + 1, i2 = i0 + 2;
+				if (p >= tris) { fast = false; break; }
+				if (MODE == 1)
+				{
+					i0 = bvh.vertIdx[i0], i1 = bvh.vertIdx[i1], i2 = bvh.vertIdx[i2];
+					if (i0 >= vertexCount || i1 >= vertexCount || i2 >= vertexCount) { fast = false; break; }
+				}
+				const f4 v0 = LoadVertex( bvh.verts, i0 ), v1 = LoadVertex( bvh.verts, i1 ), v2 = LoadVertex( bvh.verts, i2 );
+				lo = f4_min( f4_min( lo, v0 ), f4_min( v1, v2 ) ), hi = f4_max( f4_max( hi, v0 ), f4_max( v1, v2 ) );
+				poison = f4_add( poison, f4_add( f4_mul( v0, zero ), f4_add( f4_mul( v1, zero ), f4_mul( v2, zero ) ) ) );
+			}
+			float q[4], a[4], b[4];
+			f4_store( q, poison ), f4_store( a, lo ), f4_store( b, hi );
+			for (int k = 0; k < 3 && fast; k++)
+				fast = q[k] == 0 && a[k] >= -1e37f && b[k] <= 1e37f;
+		}
+		if (!fast)  // custom geometry, or a primitive to leave out: the build's rules, one by one
+		{
+			lo = f4_set( 1e30f ), hi = f4_set( -1e30f );
+			for (uint32_t k = 0; k < n.triCount; k++)
+			{
+				bvhvec3 bmin, bmax;
+				if (prim[k] >= tris || !PrimitiveBox( in, prim[k], bmin, bmax )) { usable = false; continue; }
+				lo = f4_min( lo, f4_load4( bmin.x, bmin.y, bmin.z, 0 ) ), hi = f4_max( hi, f4_load4( bmax.x, bmax.y, bmax.z, 0 ) );
+			}
+		}
+		StoreBox( n, lo, hi );
+	}
+	return true;
+}
+
+bool Maintenance::Refit( BVH& bvh )
+{
+	bvh.lastError[0] = 0;
+	if (!bvh.refittable)
+	{
+		bvh.Fail( "BVH::Refit: this tree cannot be refitted (BuildHQ leaves bound clipped triangle parts; a TLAS is rebuilt): rebuild it" );
+		return false;
+	}
+	if (!bvh.bvhNode || bvh.idxCount == 0 || bvh.usedNodes == 0) return true;  // empty: nothing to fit
+	uint32_t interior = 0, badNode = 0;
+	bool usable = true, ordered;
+#ifndef NO_CUSTOM_GEOMETRY
+	if (bvh.customGetAABB) ordered = RefitPass<2>( bvh, interior, usable, badNode ); else
+#endif
+	if (bvh.vertIdx) ordered = RefitPass<1>( bvh, interior, usable, badNode );
+	else ordered = RefitPass<0>( bvh, interior, usable, badNode );
+	char msg[160];
+	if (!ordered)
+	{
+		snprintf( msg, sizeof( msg ), "BVH::Refit: node %u is stored before a child or indexes outside the tree (not a packed tree): call Compact() first", badNode );
+		bvh.Fail( msg );
+		return false;
+	}
+	const uint32_t expected = bvh.bvhNode[0].isLeaf() ? 1 : 2 * interior + 2;
+	if (bvh.usedNodes != expected)
+	{
+		snprintf( msg, sizeof( msg ), "BVH::Refit: the node array has holes (%u slots, %u in the tree): call Compact() first", bvh.usedNodes, expected );
+		bvh.Fail( msg );
+		return false;
+	}
+	bvh.aabbMin = bvh.bvhNode[0].aabbMin, bvh.aabbMax = bvh.bvhNode[0].aabbMax;
+	if (!usable)
+	{
+		bvh.Fail( "BVH::Refit: a primitive in the tree now has a NaN, infinite or huge vertex (or a bad index); it is skipped: rebuild" );
+		return false;
+	}
+	return true;
+}
+
+} // namespace detail
+
+bool BVH::Refit() { return detail::Maintenance::Refit( *this ); }
 
 // ==== [optimize] ===================================================================================
+// Leaf operations and the conversion back from BVH_Verbose share one packer (Pack): it walks a source
+// tree depth first and writes the canonical layout into fresh arrays (pairs at leftFirst, node 1
+// unused, children after parents, leaf indices in depth-first order), collapsing marked subtrees into
+// one leaf (CombineLeafs) or splitting big leaves (SplitLeafs) on the way. Nothing works in place: on
+// out of memory or a broken source the tree is left as it was.
+
+namespace detail {
+
+static const uint32_t kNoNode = 0xffffffffu;
+
+// Fragments as a build makes them, from the primitives as they are now.
+inline void PrimitiveFragments( const BuildInput& in, BVH::Fragment* frag )
+{
+	for (uint32_t i = 0; i < in.primCount; i++)
+	{
+		BVH::Fragment& f = frag[i];
+		f.primIdx = i, f.clipped = 0;
+		if (!PrimitiveBox( in, i, f.bmin, f.bmax )) f.bmin = bvhvec3( 1e30f ), f.bmax = bvhvec3( -1e30f );
+	}
+}
+
+inline BuildInput InputOf( const BVH& bvh )
+{
+	BuildInput in;
+	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
+	return in;
+}
+
+// Installs packed arrays (nodes: 2 * cap slots, prims: cap) and frees the old ones. The fragments
+// stay (reallocated when the capacity changes) or, with refill, are recomputed from the primitives.
+bool Maintenance::Adopt( BVH& bvh, BVH::BVHNode* nodes, uint32_t used, uint32_t* prims, uint32_t refs, uint32_t cap )
+{
+	const bool refill = !bvh.fragment || bvh.allocatedPrims < bvh.triCount;
+	BVH::Fragment* frag = bvh.fragment;
+	if (cap != bvh.allocatedPrims || refill)
+	{
+		frag = (BVH::Fragment*)bvh.Allocate( (size_t)cap * sizeof( BVH::Fragment ) );
+		if (!frag) { bvh.Free( nodes ), bvh.Free( prims ); return false; }
+		if (refill) PrimitiveFragments( InputOf( bvh ), frag );
+		else memcpy( frag, bvh.fragment, (size_t)bvh.triCount * sizeof( BVH::Fragment ) );
+		bvh.Free( bvh.fragment );
+	}
+	bvh.Free( bvh.bvhNode ), bvh.Free( bvh.primIdx ), bvh.Free( bvh.scratchNode );
+	bvh.bvhNode = nodes, bvh.primIdx = prims, bvh.fragment = frag, bvh.scratchNode = nullptr;
+	bvh.usedNodes = used, bvh.idxCount = refs, bvh.allocatedPrims = cap, bvh.allocatedNodes = 2 * cap;
+	bvh.aabbMin = nodes[0].aabbMin, bvh.aabbMax = nodes[0].aabbMax;
+	return true;
+}
+
+// Splits leaf 'node' of a packed tree (prims[first, first + count)) at the object median of the
+// longest centroid axis until leaves hold at most maxPrims, within TINYBVH_MAX_DEPTH. Child boxes are
+// the primitives' boxes clipped to the parent, so clipped (BuildHQ) leaves stay inside their parent.
+inline void SplitLeaf( BVH::BVHNode* out, uint32_t* prims, const BuildInput& in, uint32_t node, uint32_t depth,
+	uint32_t maxPrims, uint32_t& used )
+{
+	struct Part { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0;
+	stack[sp++] = { node, depth };
+	auto centroid = [&]( uint32_t prim, int axis, const BVH::BVHNode& parent ) {
+		bvhvec3 lo, hi;
+		if (!PrimitiveBox( in, prim, lo, hi )) return parent.aabbMin[axis] + parent.aabbMax[axis];
+		return lo[axis] + hi[axis];
+	};
+	while (sp > 0)
+	{
+		const Part p = stack[--sp];
+		BVH::BVHNode& n = out[p.node];
+		if (n.triCount <= maxPrims || p.depth >= TINYBVH_MAX_DEPTH) continue;
+		const uint32_t first = n.leftFirst, count = n.triCount, half = count / 2;
+		bvhvec3 clo( 1e30f ), chi( -1e30f );
+		for (uint32_t i = 0; i < count; i++)
+		{
+			const bvhvec3 c( centroid( prims[first + i], 0, n ), centroid( prims[first + i], 1, n ), centroid( prims[first + i], 2, n ) );
+			clo = tinybvh_min( clo, c ), chi = tinybvh_max( chi, c );
+		}
+		const bvhvec3 ext = chi - clo;
+		const int axis = ext.x >= ext.y && ext.x >= ext.z ? 0 : ( ext.y >= ext.z ? 1 : 2 );
+		std::nth_element( prims + first, prims + first + half, prims + first + count, [&]( uint32_t a, uint32_t b ) {
+			const float ca = centroid( a, axis, n ), cb = centroid( b, axis, n );
+			return ca < cb || ( ca == cb && a < b );
+		} );
+		const uint32_t pair = used;
+		used += 2;
+		for (uint32_t c = 0; c < 2; c++)
+		{
+			BVH::BVHNode& child = out[pair + c];
+			child.leftFirst = first + c * half, child.triCount = c ? count - half : half;
+			bvhvec3 lo( 1e30f ), hi( -1e30f );
+			for (uint32_t i = 0; i < child.triCount; i++)
+			{
+				bvhvec3 a, b;
+				if (PrimitiveBox( in, prims[child.leftFirst + i], a, b )) lo = tinybvh_min( lo, a ), hi = tinybvh_max( hi, b );
+			}
+			child.aabbMin = tinybvh_max( lo, n.aabbMin ), child.aabbMax = tinybvh_min( hi, n.aabbMax );
+			stack[sp++] = { pair + c, p.depth + 1 };
+		}
+		n.leftFirst = pair, n.triCount = 0;
+	}
+}
+
+template <class Source> bool Maintenance::Pack( BVH& bvh, const Source& src, uint32_t maxSplitPrims, const char* who )
+{
+	const uint32_t refs = src.Refs();
+	const uint32_t cap = std::max( std::max( bvh.allocatedPrims, std::max( refs, 1u ) ), std::max( bvh.triCount, src.NodeBound() / 2 + 1 ) );
+	BVH::BVHNode* out = (BVH::BVHNode*)bvh.Allocate( 2 * (size_t)cap * sizeof( BVH::BVHNode ) );
+	uint32_t* prims = out ? (uint32_t*)bvh.Allocate( (size_t)cap * sizeof( uint32_t ) ) : nullptr;
+	if (!prims) { bvh.Free( out ); return false; }
+	const BuildInput in = InputOf( bvh );
+	struct Item { uint32_t src, dst, depth; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0, used = 2, cursor = 0;
+	stack[sp++] = { src.Root(), 0, 0 };
+	const char* error = nullptr;
+	while (sp > 0 && !error)
+	{
+		const Item it = stack[--sp];
+		BVH::BVHNode& n = out[it.dst];
+		if (!src.Valid( it.src, refs - cursor )) { error = "a node indexes outside the tree"; break; }
+		src.Box( it.src, n.aabbMin, n.aabbMax );
+		if (src.IsLeaf( it.src ))  // leaf: its indices (all of the subtree when collapsed) go next
+		{
+			n.leftFirst = cursor, n.triCount = src.Gather( it.src, prims + cursor );
+			cursor += n.triCount;
+			if (maxSplitPrims && n.triCount > maxSplitPrims) SplitLeaf( out, prims, in, it.dst, it.depth, maxSplitPrims, used );
+			continue;
+		}
+		if (it.depth >= TINYBVH_MAX_DEPTH) { error = "the tree is deeper than TINYBVH_MAX_DEPTH"; break; }
+		uint32_t l, r;
+		src.Children( it.src, l, r );
+		n.leftFirst = used, n.triCount = 0;  // descend: the pair goes to the next free slots
+		stack[sp++] = { r, used + 1, it.depth + 1 }, stack[sp++] = { l, used, it.depth + 1 };
+		used += 2;
+	}
+	if (error)
+	{
+		char msg[160];
+		snprintf( msg, sizeof( msg ), "%s: %s", who, error );
+		bvh.Free( out ), bvh.Free( prims ), bvh.Fail( msg );
+		return false;
+	}
+	if (out[0].isLeaf()) used = 1;
+	return Adopt( bvh, out, used, prims, cursor, cap );
+}
+
+// The canonical tree as a Pack source. collapse (optional): subtrees to emit as one leaf; dedupe:
+// drop repeated indices in such a leaf (BuildHQ trees reference a triangle from several leaves).
+struct PackFromBVH
+{
+	const BVH& bvh;
+	const uint8_t* collapse = nullptr;
+	bool dedupe = false;
+	uint32_t Root() const { return 0; }
+	uint32_t Refs() const { return bvh.idxCount; }
+	uint32_t NodeBound() const { return bvh.usedNodes; }
+	bool Valid( uint32_t i, uint32_t refsLeft ) const
+	{
+		if (i >= bvh.usedNodes) return false;
+		const BVH::BVHNode& n = bvh.bvhNode[i];
+		if (n.isLeaf()) return n.triCount <= refsLeft && (uint64_t)n.leftFirst + n.triCount <= bvh.idxCount;
+		return n.leftFirst >= 2 && n.leftFirst + 1 < bvh.usedNodes && ( !collapse || !collapse[i] || PrimCountBelow( i ) <= refsLeft );
+	}
+	uint32_t PrimCountBelow( uint32_t i ) const { return (uint32_t)bvh.PrimCount( i ); }
+	bool IsLeaf( uint32_t i ) const { return bvh.bvhNode[i].isLeaf() || ( collapse && collapse[i] ); }
+	void Children( uint32_t i, uint32_t& l, uint32_t& r ) const { l = bvh.bvhNode[i].leftFirst, r = l + 1; }
+	void Box( uint32_t i, bvhvec3& lo, bvhvec3& hi ) const { lo = bvh.bvhNode[i].aabbMin, hi = bvh.bvhNode[i].aabbMax; }
+	uint32_t Gather( uint32_t i, uint32_t* out ) const
+	{
+		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+		stack[sp++] = i;
+		while (sp > 0)  // collapse is only set on trees Compact has checked
+		{
+			const BVH::BVHNode& n = bvh.bvhNode[stack[--sp]];
+			if (n.isLeaf()) { memcpy( out + count, bvh.primIdx + n.leftFirst, n.triCount * sizeof( uint32_t ) ), count += n.triCount; continue; }
+			if (sp + 2 <= TINYBVH_MAX_DEPTH + 2) stack[sp++] = n.leftFirst + 1, stack[sp++] = n.leftFirst;
+		}
+		if (dedupe && count > 1) std::sort( out, out + count ), count = (uint32_t)( std::unique( out, out + count ) - out );
+		return count;
+	}
+};
+
+struct PackFromVerbose
+{
+	const BVH_Verbose& v;
+	uint32_t Root() const { return 0; }
+	uint32_t Refs() const { return v.idxCount; }
+	uint32_t NodeBound() const { return v.usedNodes + 1; }
+	bool Valid( uint32_t i, uint32_t refsLeft ) const
+	{
+		if (i >= v.usedNodes) return false;
+		const BVH_Verbose::BVHNode& n = v.bvhNode[i];
+		if (n.isLeaf()) return n.triCount <= refsLeft && (uint64_t)n.firstTri + n.triCount <= v.idxCount;
+		return n.left < v.usedNodes && n.right < v.usedNodes;
+	}
+	bool IsLeaf( uint32_t i ) const { return v.bvhNode[i].isLeaf(); }
+	void Children( uint32_t i, uint32_t& l, uint32_t& r ) const { l = v.bvhNode[i].left, r = v.bvhNode[i].right; }
+	void Box( uint32_t i, bvhvec3& lo, bvhvec3& hi ) const { lo = v.bvhNode[i].aabbMin, hi = v.bvhNode[i].aabbMax; }
+	uint32_t Gather( uint32_t i, uint32_t* out ) const
+	{
+		const BVH_Verbose::BVHNode& n = v.bvhNode[i];
+		memcpy( out, v.primIdx + n.firstTri, n.triCount * sizeof( uint32_t ) );
+		return n.triCount;
+	}
+};
+
+// SAH-optimal leaf creation bottom-up on a packed tree: a subtree becomes one leaf when that costs no
+// more than the subtree (c_int * count * area against c_trav * area + the children's best costs).
+bool Maintenance::CombineLeafs( BVH& bvh, uint32_t maxPrims )
+{
+	if (!bvh.bvhNode || bvh.idxCount == 0) return true;
+	if (!Pack( bvh, PackFromBVH{ bvh }, 0, "BVH::CombineLeafs" )) return false;  // packed: children after parents
+	const uint32_t n = bvh.usedNodes;
+	double* cost = (double*)bvh.Allocate( (size_t)n * ( sizeof( double ) + sizeof( uint32_t ) + 1 ) );
+	if (!cost) return false;
+	uint32_t* count = (uint32_t*)( cost + n );
+	uint8_t* collapse = (uint8_t*)( count + n );
+	memset( collapse, 0, n );
+	for (uint32_t i = n; i-- > 0;)
+	{
+		if (i == 1) continue;
+		const BVH::BVHNode& node = bvh.bvhNode[i];
+		const double area = HalfArea( node.aabbMin, node.aabbMax );
+		if (node.isLeaf()) { count[i] = node.triCount, cost[i] = bvh.c_int * area * node.triCount; continue; }
+		const uint32_t l = node.leftFirst, r = l + 1;
+		count[i] = count[l] + count[r];
+		const double split = bvh.c_trav * area + cost[l] + cost[r], leaf = bvh.c_int * area * count[i];
+		collapse[i] = count[i] <= maxPrims && leaf <= split;
+		cost[i] = collapse[i] ? leaf : split;
+	}
+	PackFromBVH src{ bvh };
+	src.collapse = collapse, src.dedupe = !bvh.refittable;
+	const bool ok = Pack( bvh, src, 0, "BVH::CombineLeafs" );
+	bvh.Free( cost );
+	return ok;
+}
+
+bool Maintenance::ConvertToVerbose( BVH_Verbose& out, const BVH& bvh )
+{
+	out.Release();
+	out.lastError[0] = 0;
+	out.verts = bvh.verts, out.vertIdx = bvh.vertIdx, out.customGetAABB = bvh.customGetAABB, out.refittable = bvh.refittable;
+	out.triCount = bvh.triCount, out.c_trav = bvh.c_trav, out.c_int = bvh.c_int, out.aabbMin = bvh.aabbMin, out.aabbMax = bvh.aabbMax;
+	if (!bvh.bvhNode || bvh.idxCount == 0 || bvh.usedNodes == 0) return true;  // empty: no nodes
+	const uint32_t n = bvh.usedNodes;
+	out.bvhNode = (BVH_Verbose::BVHNode*)out.Allocate( (size_t)n * sizeof( BVH_Verbose::BVHNode ) );
+	out.primIdx = out.bvhNode ? (uint32_t*)out.Allocate( (size_t)bvh.idxCount * sizeof( uint32_t ) ) : nullptr;
+	uint32_t* order = out.primIdx ? (uint32_t*)out.Allocate( (size_t)n * sizeof( uint32_t ) ) : nullptr;
+	if (!order) { out.Release(); return false; }
+	memcpy( out.primIdx, bvh.primIdx, (size_t)bvh.idxCount * sizeof( uint32_t ) );
+	for (uint32_t i = 0; i < n; i++)  // every slot free until the walk reaches it
+	{
+		BVH_Verbose::BVHNode& v = out.bvhNode[i];
+		v.aabbMin = bvh.bvhNode[i].aabbMin, v.aabbMax = bvh.bvhNode[i].aabbMax;
+		v.left = v.right = v.parent = kNoNode, v.triCount = v.firstTri = v.height = 0;
+	}
+	// Preorder walk from the root: links, then heights in reverse preorder (children first).
+	struct Item { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0, visited = 0;
+	stack[sp++] = { 0, 0 };
+	const char* error = nullptr;
+	while (sp > 0 && !error)
+	{
+		const Item it = stack[--sp];
+		const BVH::BVHNode& b = bvh.bvhNode[it.node];
+		BVH_Verbose::BVHNode& v = out.bvhNode[it.node];
+		if (visited == n) { error = "BVH_Verbose::ConvertFrom: a node is reached twice"; break; }
+		order[visited++] = it.node;
+		if (b.isLeaf())
+		{
+			if ((uint64_t)b.leftFirst + b.triCount > bvh.idxCount) { error = "BVH_Verbose::ConvertFrom: a leaf indexes past idxCount"; break; }
+			v.firstTri = b.leftFirst, v.triCount = b.triCount;
+			continue;
+		}
+		if (b.leftFirst < 2 || b.leftFirst + 1 >= n) { error = "BVH_Verbose::ConvertFrom: a node has children out of range"; break; }
+		if (it.depth >= TINYBVH_MAX_DEPTH) { error = "BVH_Verbose::ConvertFrom: the tree is deeper than TINYBVH_MAX_DEPTH"; break; }
+		v.left = b.leftFirst, v.right = b.leftFirst + 1;
+		out.bvhNode[v.left].parent = out.bvhNode[v.right].parent = it.node;
+		stack[sp++] = { v.right, it.depth + 1 }, stack[sp++] = { v.left, it.depth + 1 };
+	}
+	for (uint32_t k = visited; k-- > 0 && !error;)
+	{
+		BVH_Verbose::BVHNode& v = out.bvhNode[order[k]];
+		if (!v.isLeaf()) v.height = 1 + std::max( out.bvhNode[v.left].height, out.bvhNode[v.right].height );
+	}
+	out.Free( order );
+	if (error) { out.Release(), out.Fail( error ); return false; }
+	out.usedNodes = out.allocatedNodes = n, out.idxCount = bvh.idxCount;
+	return true;
+}
+
+// Bittner, Hapala, Havran 2013, "Fast Insertion-Based Optimization of Bounding Volume Hierarchies".
+// A move takes an interior node N out together with its parent P (N's sibling takes P's place) and
+// reinserts N's two children, each where a best-first branch-and-bound search finds the smallest
+// increase of the SAH: inserting L as the sibling of x costs area( x + L ) for the new parent plus
+// the growth of every ancestor of x (the 'induced' cost, which only grows on the way down, so a
+// subtree whose induced cost plus area( L ) exceeds the best found is cut). Only interior areas
+// change, so the SAH change of a move is exactly (insert costs - removal gain) * c_trav. Unlike the
+// paper, a move that does not lower the SAH is undone (the same topology rebuilt, boxes recomputed,
+// so bit for bit the tree before), which makes the optimizer monotone: no snapshot is needed.
+struct Reinsertion
+{
+	typedef BVH_Verbose::BVHNode Node;
+	struct Candidate { float cost; uint32_t node, depth; };
+	Node* n;
+	uint32_t root;
+	Candidate* heap;
+
+	static float Area( const Node& a ) { return tinybvh_half_area( a.aabbMax - a.aabbMin ); }
+	static float UnionArea( const Node& a, const Node& b )
+	{
+		return tinybvh_half_area( tinybvh_max( a.aabbMax, b.aabbMax ) - tinybvh_min( a.aabbMin, b.aabbMin ) );
+	}
+	uint32_t Sibling( uint32_t i ) const { const Node& p = n[n[i].parent]; return p.left == i ? p.right : p.left; }
+	void Replace( uint32_t parent, uint32_t from, uint32_t to )  // relink: 'to' takes 'from's place under parent
+	{
+		if (parent == kNoNode) root = to; else if (n[parent].left == from) n[parent].left = to; else n[parent].right = to;
+		n[to].parent = parent;
+	}
+	// Recomputes boxes and heights from i up to the root (stopping where nothing changes); returns the
+	// total area decrease.
+	double RefitUp( uint32_t i )
+	{
+		double gain = 0;
+		for (; i != kNoNode; i = n[i].parent)
+		{
+			Node& a = n[i];
+			const Node &l = n[a.left], &r = n[a.right];
+			const bvhvec3 lo = tinybvh_min( l.aabbMin, r.aabbMin ), hi = tinybvh_max( l.aabbMax, r.aabbMax );
+			const uint32_t h = 1 + std::max( l.height, r.height );
+			if (lo.x == a.aabbMin.x && lo.y == a.aabbMin.y && lo.z == a.aabbMin.z && hi.x == a.aabbMax.x &&
+				hi.y == a.aabbMax.y && hi.z == a.aabbMax.z && h == a.height) break;
+			const float before = Area( a );
+			a.aabbMin = lo, a.aabbMax = hi, a.height = h;
+			gain += (double)before - Area( a );
+		}
+		return gain;
+	}
+	// Takes subtree L out; its sibling takes the parent's place. Returns the freed parent slot and
+	// adds the area that leaves the tree to gain.
+	uint32_t Detach( uint32_t L, double& gain )
+	{
+		const uint32_t P = n[L].parent, S = Sibling( L ), G = n[P].parent;
+		gain += Area( n[P] );
+		Replace( G, P, S );
+		if (G != kNoNode) gain += RefitUp( G );
+		n[L].parent = kNoNode;
+		return P;
+	}
+	// Puts subtree L beside x under the free slot F.
+	void Attach( uint32_t L, uint32_t x, uint32_t F )
+	{
+		const uint32_t G = n[x].parent;
+		Node& f = n[F];
+		f.left = x, f.right = L, f.triCount = 0, f.height = 0;
+		f.aabbMin = bvhvec3( 1e30f ), f.aabbMax = bvhvec3( -1e30f );
+		Replace( G, x, F );
+		n[x].parent = F, n[L].parent = F;
+		RefitUp( F );
+	}
+	// Best-first search (a binary heap on the induced cost) for the sibling of L with the smallest
+	// SAH increase that keeps every leaf within TINYBVH_MAX_DEPTH. kNoNode if there is none.
+	uint32_t FindBest( uint32_t L, float& bestCost )
+	{
+		const Node& l = n[L];
+		const float areaL = Area( l );
+		auto later = []( const Candidate& a, const Candidate& b ) { return a.cost > b.cost; };
+		uint32_t best = kNoNode, size = 0;
+		bestCost = std::numeric_limits<float>::infinity();
+		heap[size++] = { 0, root, 0 };
+		while (size > 0)
+		{
+			std::pop_heap( heap, heap + size, later );
+			const Candidate c = heap[--size];
+			if (c.cost + areaL >= bestCost) break;  // nothing left can beat the best
+			const Node& x = n[c.node];
+			const float total = c.cost + UnionArea( x, l );
+			if (total < bestCost && c.depth + 1 + std::max( l.height, x.height ) <= TINYBVH_MAX_DEPTH) bestCost = total, best = c.node;
+			if (x.isLeaf()) continue;
+			const float induced = total - Area( x );
+			if (induced + areaL >= bestCost) continue;
+			heap[size++] = { induced, x.left, c.depth + 1 }, std::push_heap( heap, heap + size, later );
+			heap[size++] = { induced, x.right, c.depth + 1 }, std::push_heap( heap, heap + size, later );
+		}
+		return best;
+	}
+	// The plain reinsertion (extreme mode adds it): subtree N moves as a whole to its best place.
+	double MoveSubtree( uint32_t N, double minGain )
+	{
+		if (N == root || n[N].parent == kNoNode) return 0;
+		const uint32_t S = Sibling( N );
+		double gain = 0, ignored = 0;
+		const uint32_t freeP = Detach( N, gain );
+		float cost = 0;
+		const uint32_t x = FindBest( N, cost );
+		if (x != kNoNode)
+		{
+			Attach( N, x, freeP );
+			if (gain - cost > minGain) return gain - cost;
+			Detach( N, ignored );
+		}
+		Attach( N, S, freeP );  // undo
+		return 0;
+	}
+	// One move (see above); returns the SAH area decrease it made (0 when undone or impossible).
+	double Move( uint32_t N, double minGain )
+	{
+		if (N == root || n[N].isLeaf() || n[N].parent == kNoNode || n[N].parent == N) return 0;
+		const uint32_t S = Sibling( N );
+		uint32_t A = n[N].left, B = n[N].right;
+		if (Area( n[B] ) > Area( n[A] )) std::swap( A, B );  // the larger child first
+		double gain = Area( n[N] );
+		const uint32_t freeP = Detach( N, gain ), freeN = N;
+		n[A].parent = n[B].parent = kNoNode;
+		float costA = 0, costB = 0;
+		const uint32_t xA = FindBest( A, costA );
+		if (xA != kNoNode)
+		{
+			Attach( A, xA, freeP );
+			const uint32_t xB = FindBest( B, costB );
+			if (xB != kNoNode)
+			{
+				Attach( B, xB, freeN );
+				const double net = gain - costA - costB;
+				if (net > minGain) return net;
+				double ignored = 0;
+				Detach( B, ignored );
+			}
+			double ignored = 0;
+			Detach( A, ignored );
+		}
+		// undo: N over A and B again, beside S under P
+		Node& m = n[freeN];
+		m.left = A, m.right = B, m.triCount = 0, m.height = 1 + std::max( n[A].height, n[B].height );
+		m.aabbMin = tinybvh_min( n[A].aabbMin, n[B].aabbMin ), m.aabbMax = tinybvh_max( n[A].aabbMax, n[B].aabbMax );
+		n[A].parent = n[B].parent = freeN;
+		Attach( freeN, S, freeP );
+		return 0;
+	}
+};
+
+// Moves the root from slot r to slot 0 (the node there moves to r), fixing every link to either.
+inline void RootToSlotZero( BVH_Verbose::BVHNode* n, uint32_t r )
+{
+	if (r == 0) return;
+	const uint32_t xParent = n[0].parent;  // the node at 0 is in the tree (freed slots are reused at once)
+	std::swap( n[0], n[r] );
+	BVH_Verbose::BVHNode &root = n[0], &x = n[r];
+	if (root.left == 0) root.left = r; else if (root.right == 0) root.right = r;  // x was a child of the root
+	n[root.left].parent = n[root.right].parent = 0;
+	if (!x.isLeaf()) n[x.left].parent = n[x.right].parent = r;
+	if (xParent == r) x.parent = 0;
+	else if (n[xParent].left == 0) n[xParent].left = r;
+	else n[xParent].right = r;
+}
+
+bool Maintenance::Optimize( BVH_Verbose& v, uint32_t iterations, bool extreme, OptimizeProgress progress, void* userdata )
+{
+	v.lastError[0] = 0;
+	if (!v.bvhNode || v.usedNodes < 3 || v.bvhNode[0].isLeaf() || iterations == 0) return true;
+	const uint32_t slots = v.usedNodes;
+	struct Score { float m; uint32_t node; };
+	Reinsertion r;
+	r.n = v.bvhNode, r.root = 0;
+	r.heap = (Reinsertion::Candidate*)v.Allocate( ( (size_t)slots + 2 ) * sizeof( Reinsertion::Candidate ) );
+	Score* score = r.heap ? (Score*)v.Allocate( (size_t)slots * sizeof( Score ) ) : nullptr;
+	if (!score) { v.Free( r.heap ); return false; }
+	const float startSAH = v.SAHCost();
+	const double rootArea = std::max( (double)Reinsertion::Area( v.bvhNode[0] ), 1e-30 );
+	double cost = startSAH * rootArea / v.c_trav;  // in area units of c_trav (only those change)
+	const float invRoot = (float)( 1.0 / rootArea );
+	// Rounds: score the interior nodes by area inefficiency (M_sum * M_min * M_area of the paper),
+	// move the worst fraction, stop when a round gains less than 0.01% of the SAH.
+	// Measured on samurai_monastry (binned SAH 31.59): 2% per round reaches 26.34, 10% 25.80 (0.19 s),
+	// 25% with subtree moves 25.63 (1.2 s); all nodes every round converge to 25.59 (1.8 s).
+	const float fraction = extreme ? 0.25f : 0.1f;
+	for (uint32_t round = 0; round < iterations; round++)
+	{
+		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+		stack[sp++] = r.root;
+		while (sp > 0)
+		{
+			const uint32_t i = stack[--sp];
+			const BVH_Verbose::BVHNode& a = v.bvhNode[i];
+			if (a.isLeaf()) continue;
+			if (i != r.root)
+			{
+				const float area = Reinsertion::Area( a ) * invRoot, al = Reinsertion::Area( v.bvhNode[a.left] ) * invRoot;
+				const float ar = Reinsertion::Area( v.bvhNode[a.right] ) * invRoot;
+				score[count++] = { area * area * area / ( std::max( 0.5f * ( al + ar ), 1e-30f ) * std::max( std::min( al, ar ), 1e-30f ) ), i };
+			}
+			stack[sp++] = a.right, stack[sp++] = a.left;
+		}
+		if (count == 0) break;
+		const uint32_t batch = std::max( 1u, std::min( count, (uint32_t)( fraction * (float)count ) ) );
+		auto worse = []( const Score& a, const Score& b ) { return a.m > b.m || ( a.m == b.m && a.node < b.node ); };
+		std::nth_element( score, score + batch - 1, score + count, worse );
+		std::sort( score, score + batch, worse );
+		double gained = 0;
+		const double minGain = 1e-7 * cost;
+		for (uint32_t k = 0; k < batch; k++)
+		{
+			const uint32_t N = score[k].node;
+			gained += r.Move( N, minGain );
+			if (!extreme) continue;
+			gained += r.MoveSubtree( N, minGain );
+			if (!v.bvhNode[N].isLeaf())
+			{
+				const uint32_t a = v.bvhNode[N].left, b = v.bvhNode[N].right;
+				gained += r.MoveSubtree( a, minGain ), gained += r.MoveSubtree( b, minGain );
+			}
+		}
+		cost -= gained;
+		if (progress && !progress( round + 1, iterations, (float)( cost * v.c_trav / rootArea ), userdata )) break;
+		if (gained < 1e-4 * cost) break;
+	}
+	RootToSlotZero( v.bvhNode, r.root );
+	v.Free( r.heap ), v.Free( score );
+	v.aabbMin = v.bvhNode[0].aabbMin, v.aabbMax = v.bvhNode[0].aabbMax;
+	return true;
+}
+
+} // namespace detail
+
+BVH_Verbose::~BVH_Verbose() { Release(); }
+
+void BVH_Verbose::Release()
+{
+	Free( bvhNode ), Free( primIdx );
+	bvhNode = nullptr, primIdx = nullptr;
+	usedNodes = allocatedNodes = idxCount = 0;
+}
+
+bool BVH_Verbose::ConvertFrom( const BVH& original ) { return detail::Maintenance::ConvertToVerbose( *this, original ); }
+
+bool BVH_Verbose::Optimize( uint32_t iterations, bool extreme, OptimizeProgress progress, void* userdata )
+{
+	return detail::Maintenance::Optimize( *this, iterations, extreme, progress, userdata );
+}
+
+float BVH_Verbose::SAHCost( uint32_t nodeIdx ) const
+{
+	if (!bvhNode || idxCount == 0 || nodeIdx >= usedNodes) return 0;
+	const double rootArea = detail::HalfArea( bvhNode[nodeIdx].aabbMin, bvhNode[nodeIdx].aabbMax );
+	double cost = 0;
+	uint32_t stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+	stack[sp++] = nodeIdx;
+	while (sp > 0)
+	{
+		const BVHNode& n = bvhNode[stack[--sp]];
+		const double p = rootArea > 0 ? detail::HalfArea( n.aabbMin, n.aabbMax ) / rootArea : 1.0;
+		if (n.isLeaf()) { cost += c_int * p * n.triCount; continue; }
+		cost += c_trav * p;
+		if (sp + 2 > TINYBVH_MAX_DEPTH + 2) return -1;
+		stack[sp++] = n.left, stack[sp++] = n.right;
+	}
+	return (float)cost;
+}
+
+bool BVH_Verbose::Validate( std::string* reason ) const
+{
+	auto fail = [&]( const char* what, uint32_t node ) {
+		if (reason) *reason = std::string( what ) + " (node " + std::to_string( node ) + ")";
+		return false;
+	};
+	if (!bvhNode || idxCount == 0) return true;
+	if (bvhNode[0].parent != detail::kNoNode) return fail( "the root has a parent", 0 );
+	struct Item { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0, seen = 0;
+	stack[sp++] = { 0, 0 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		const BVHNode& n = bvhNode[it.node];
+		if (++seen > usedNodes) return fail( "a node is reached twice", it.node );
+		if (n.isLeaf())
+		{
+			if ((uint64_t)n.firstTri + n.triCount > idxCount) return fail( "a leaf indexes past idxCount", it.node );
+			if (n.height != 0) return fail( "a leaf with a height", it.node );
+			continue;
+		}
+		if (it.depth >= TINYBVH_MAX_DEPTH) return fail( "deeper than TINYBVH_MAX_DEPTH", it.node );
+		if (n.left >= usedNodes || n.right >= usedNodes || n.left == n.right) return fail( "children out of range", it.node );
+		const BVHNode &l = bvhNode[n.left], &r = bvhNode[n.right];
+		if (l.parent != it.node || r.parent != it.node) return fail( "a child does not point back", it.node );
+		if (n.height != 1 + std::max( l.height, r.height )) return fail( "a wrong height", it.node );
+		for (const BVHNode* c : { &l, &r })
+			if (c->aabbMin.x < n.aabbMin.x || c->aabbMin.y < n.aabbMin.y || c->aabbMin.z < n.aabbMin.z ||
+				c->aabbMax.x > n.aabbMax.x || c->aabbMax.y > n.aabbMax.y || c->aabbMax.z > n.aabbMax.z) return fail( "a child sticks out", it.node );
+		stack[sp++] = { n.right, it.depth + 1 }, stack[sp++] = { n.left, it.depth + 1 };
+	}
+	return true;
+}
+
+bool BVH::ConvertFrom( const BVH_Verbose& original )
+{
+	lastError[0] = 0;
+	const bool sameInput = verts.data == original.verts.data && vertIdx == original.vertIdx && triCount == original.triCount &&
+		customGetAABB == original.customGetAABB;
+	verts = original.verts, vertIdx = original.vertIdx, customGetAABB = original.customGetAABB, refittable = original.refittable;
+	triCount = original.triCount, c_trav = original.c_trav, c_int = original.c_int;
+	if (!sameInput) Free( fragment ), fragment = nullptr;  // Adopt recomputes them for the new input
+	if (!original.bvhNode || original.idxCount == 0)  // the empty tree
+	{
+		if (!Reserve( triCount )) return false;
+		triCount = original.triCount, idxCount = 0, usedNodes = 1;
+		bvhNode[0].aabbMin = bvhvec3( 1e30f ), bvhNode[0].aabbMax = bvhvec3( -1e30f ), bvhNode[0].leftFirst = bvhNode[0].triCount = 0;
+		detail::PrimitiveFragments( detail::InputOf( *this ), fragment );
+		aabbMin = bvhNode[0].aabbMin, aabbMax = bvhNode[0].aabbMax;
+		return true;
+	}
+	return detail::Maintenance::Pack( *this, detail::PackFromVerbose{ original }, 0, "BVH::ConvertFrom" );
+}
+
+bool BVH::Compact()
+{
+	lastError[0] = 0;
+	if (!bvhNode || idxCount == 0) return true;
+	return detail::Maintenance::Pack( *this, detail::PackFromBVH{ *this }, 0, "BVH::Compact" );
+}
+
+bool BVH::SplitLeafs( uint32_t maxPrims )
+{
+	lastError[0] = 0;
+	if (!bvhNode || idxCount == 0) return true;
+	return detail::Maintenance::Pack( *this, detail::PackFromBVH{ *this }, maxPrims < 1 ? 1 : maxPrims, "BVH::SplitLeafs" );
+}
+
+bool BVH::CombineLeafs( uint32_t maxPrims )
+{
+	lastError[0] = 0;
+	return detail::Maintenance::CombineLeafs( *this, maxPrims < 1 ? 1 : maxPrims );
+}
+
+bool BVH::Optimize( uint32_t iterations, bool extreme, OptimizeProgress progress, void* userdata )
+{
+	lastError[0] = 0;
+	if (!bvhNode || idxCount == 0) return true;
+	const float before = SAHCost();
+	BVH work( *this );  // the optimised tree replaces this one only if it is better
+	if (work.lastError[0]) { Fail( work.lastError ); return false; }
+	// (Splitting leaves into single primitives first, optimising and recombining was measured too:
+	// no better than optimising the leaves as built, and slower.)
+	BVH_Verbose verbose( context );
+	bool ok = verbose.ConvertFrom( work ) && verbose.Optimize( iterations, extreme, progress, userdata ) && work.ConvertFrom( verbose );
+	if (ok) ok = work.CombineLeafs();  // moved subtrees can make cheaper leaves
+	if (!ok) { Fail( verbose.LastError()[0] ? verbose.LastError() : work.LastError() ); return false; }
+	if (work.SAHCost() < before) *this = static_cast<BVH&&>( work );
+	return true;
+}
 
 // ==== [convert.wide] ===============================================================================
 
+template <int M> MBVH<M>::~MBVH() { Free( mbvhNode ); }
+
+// Collapse (Wald et al. 2008): a wide node starts with the two children of its binary node and
+// repeatedly replaces its interior child of largest surface area by that child's two children,
+// until it has M children or only leaves. Taking the largest first removes the boxes that rays
+// visit most often. Each wide node maps to a distinct binary node, so bvh.usedNodes slots suffice.
+template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrims )
+{
+	lastError[0] = 0;
+	if (&source != &bvh) bvh = source;
+	usedNodes = 0;
+	const uint32_t need = bvh.usedNodes > 1 ? bvh.usedNodes : 1;
+	if (need > allocatedNodes || !mbvhNode)
+	{
+		Free( mbvhNode );
+		mbvhNode = (MBVHNode*)Allocate( (size_t)need * sizeof( MBVHNode ) );
+		allocatedNodes = mbvhNode ? need : 0;
+		if (!mbvhNode) { triCount = idxCount = 0; return false; }  // reported; rays miss
+	}
+	triCount = bvh.triCount, idxCount = bvh.idxCount, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
+	c_trav = bvh.c_trav, c_int = bvh.c_int;
+	usedNodes = 1;
+	if (!bvh.bvhNode || bvh.idxCount == 0)
+	{
+		memset( mbvhNode, 0, sizeof( MBVHNode ) );  // empty tree: an interior root without children
+		mbvhNode[0].aabbMin = aabbMin, mbvhNode[0].aabbMax = aabbMax;
+		return true;
+	}
+	const BVH::BVHNode* src = bvh.bvhNode;
+	// With leafPrims: per binary node, the range of primIdx its subtree covers, when contiguous.
+	struct Range { uint32_t first, count; };
+	Range* range = nullptr;
+	if (leafPrims > 0)
+	{
+		range = (Range*)Allocate( (size_t)bvh.usedNodes * ( sizeof( Range ) + sizeof( uint32_t ) ) );
+		if (!range) return false;
+		uint32_t* order = (uint32_t*)( range + bvh.usedNodes );
+		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+		stack[sp++] = 0;
+		while (sp > 0)  // depth-first order; walked backwards, children come before parents
+		{
+			const uint32_t i = stack[--sp];
+			order[count++] = i;
+			if (!src[i].isLeaf() && sp + 2 <= TINYBVH_MAX_DEPTH + 2) stack[sp++] = src[i].leftFirst, stack[sp++] = src[i].leftFirst + 1;
+		}
+		const uint32_t broken = 0xffffffffu;  // count of a subtree whose references are not contiguous
+		while (count-- > 0)
+		{
+			const BVH::BVHNode& n = src[order[count]];
+			Range& r = range[order[count]];
+			if (n.isLeaf()) { r = { n.leftFirst, n.triCount }; continue; }
+			const Range &a = range[n.leftFirst], &b = range[n.leftFirst + 1];
+			const bool joined = a.count != broken && b.count != broken && ( a.first + a.count == b.first || b.first + b.count == a.first );
+			r = { std::min( a.first, b.first ), joined ? a.count + b.count : broken };
+		}
+	}
+	auto isLeaf = [&]( uint32_t i ) { return src[i].isLeaf() || ( range && range[i].count <= leafPrims ); };
+	auto init = [&]( MBVHNode& dst, uint32_t i ) {
+		memset( &dst, 0, sizeof( MBVHNode ) );
+		dst.aabbMin = src[i].aabbMin, dst.aabbMax = src[i].aabbMax;
+		if (src[i].isLeaf()) dst.firstTri = src[i].leftFirst, dst.triCount = src[i].triCount;
+		else if (isLeaf( i )) dst.firstTri = range[i].first, dst.triCount = range[i].count;
+	};
+	init( mbvhNode[0], 0 );
+	struct Item { uint32_t src, dst; } stack[TINYBVH_MAX_DEPTH * M + 1];
+	uint32_t sp = 0;
+	if (!isLeaf( 0 )) stack[sp++] = { 0, 0 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		uint32_t child[M], count = 2;
+		child[0] = src[it.src].leftFirst, child[1] = child[0] + 1;
+		while (count < M)  // open the largest interior child
+		{
+			int best = -1;
+			double bestArea = -1;
+			for (uint32_t i = 0; i < count; i++) if (!isLeaf( child[i] ))
+			{
+				const double a = detail::HalfArea( src[child[i]].aabbMin, src[child[i]].aabbMax );
+				if (a > bestArea) bestArea = a, best = (int)i;
+			}
+			if (best < 0) break;
+			const uint32_t opened = child[best];
+			child[best] = src[opened].leftFirst, child[count++] = src[opened].leftFirst + 1;
+		}
+		MBVHNode& node = mbvhNode[it.dst];
+		node.childCount = count;
+		for (uint32_t i = 0; i < count; i++)
+		{
+			const uint32_t dst = usedNodes++;
+			node.child[i] = dst;
+			init( mbvhNode[dst], child[i] );
+			if (!isLeaf( child[i] )) stack[sp++] = { child[i], dst };
+		}
+	}
+	Free( range );
+	return true;
+}
+
+template <int M> void MBVH<M>::Refit()
+{
+	if (!mbvhNode || idxCount == 0) return;
+	detail::BuildInput in;
+	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
+	auto leafBox = [&]( uint32_t first, uint32_t count, bvhvec3& lo, bvhvec3& hi ) {
+		lo = bvhvec3( 1e30f ), hi = bvhvec3( -1e30f );
+		for (uint32_t j = 0; j < count; j++)
+		{
+			bvhvec3 a, b;
+			if (detail::PrimitiveBox( in, bvh.primIdx[first + j], a, b )) lo = tinybvh_min( lo, a ), hi = tinybvh_max( hi, b );
+		}
+	};
+	// Children have larger indices than their parent: one backward sweep is bottom-up.
+	for (uint32_t i = usedNodes; i-- > 0;)
+	{
+		MBVHNode& n = mbvhNode[i];
+		if (n.isLeaf()) { leafBox( n.firstTri, n.triCount, n.aabbMin, n.aabbMax ); continue; }
+		bvhvec3 lo( 1e30f ), hi( -1e30f );
+		for (uint32_t j = 0; j < n.childCount; j++)
+			lo = tinybvh_min( lo, mbvhNode[n.child[j]].aabbMin ), hi = tinybvh_max( hi, mbvhNode[n.child[j]].aabbMax );
+		n.aabbMin = lo, n.aabbMax = hi;
+	}
+	aabbMin = mbvhNode[0].aabbMin, aabbMax = mbvhNode[0].aabbMax;
+	// The binary tree too, so bvh stays usable: reverse depth-first order visits children first,
+	// whatever order its nodes are stored in.
+	uint32_t* order = (uint32_t*)Allocate( (size_t)bvh.usedNodes * sizeof( uint32_t ) );
+	if (!order) return;
+	uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+	stack[sp++] = 0;
+	while (sp > 0)
+	{
+		const uint32_t i = stack[--sp];
+		order[count++] = i;
+		const BVH::BVHNode& n = bvh.bvhNode[i];
+		if (!n.isLeaf() && sp + 2 <= TINYBVH_MAX_DEPTH + 2) stack[sp++] = n.leftFirst, stack[sp++] = n.leftFirst + 1;
+	}
+	while (count-- > 0)
+	{
+		BVH::BVHNode& n = bvh.bvhNode[order[count]];
+		if (n.isLeaf()) { leafBox( n.leftFirst, n.triCount, n.aabbMin, n.aabbMax ); continue; }
+		const BVH::BVHNode &l = bvh.bvhNode[n.leftFirst], &r = bvh.bvhNode[n.leftFirst + 1];
+		n.aabbMin = tinybvh_min( l.aabbMin, r.aabbMin ), n.aabbMax = tinybvh_max( l.aabbMax, r.aabbMax );
+	}
+	Free( order );
+	bvh.aabbMin = aabbMin, bvh.aabbMax = aabbMax;
+}
+
+// The MBVH's metrics and checks sit here, beside the collapse whose output they describe.
+template <int M> float MBVH<M>::SAHCost() const
+{
+	if (!mbvhNode || idxCount == 0) return 0;
+	const double rootArea = detail::HalfArea( mbvhNode[0].aabbMin, mbvhNode[0].aabbMax );
+	double cost = 0;
+	for (uint32_t i = 0; i < usedNodes; i++)  // every used node is reachable (see Validate)
+	{
+		const MBVHNode& n = mbvhNode[i];
+		const double p = rootArea > 0 ? detail::HalfArea( n.aabbMin, n.aabbMax ) / rootArea : 1.0;
+		cost += n.isLeaf() ? c_int * p * n.triCount : c_trav * p;
+	}
+	return (float)cost;
+}
+
+template <int M> int32_t MBVH<M>::NodeCount() const { return (int32_t)usedNodes; }
+
+template <int M> int32_t MBVH<M>::LeafCount() const
+{
+	int32_t count = 0;
+	for (uint32_t i = 0; i < usedNodes; i++) count += mbvhNode[i].isLeaf() ? 1 : 0;
+	return count;
+}
+
+template <int M> bool MBVH<M>::Validate( std::string* reason ) const
+{
+	char msg[160];
+	msg[0] = 0;
+	if (idxCount == 0) return true;
+	if (!mbvhNode || !bvh.primIdx) { if (reason) *reason = "no nodes or indices"; return false; }
+	uint8_t* seen = (uint8_t*)context.malloc( (size_t)idxCount + usedNodes, context.userdata );
+	if (!seen) { if (reason) *reason = "out of memory while validating"; return false; }
+	memset( seen, 0, (size_t)idxCount + usedNodes );
+	uint8_t* reached = seen + idxCount;
+	uint32_t refs = 0, stack[TINYBVH_MAX_DEPTH * M + 1], sp = 0;
+	stack[sp++] = 0, reached[0] = 1;
+	auto inside = []( const MBVHNode& c, const MBVHNode& p ) {
+		return c.aabbMin.x >= p.aabbMin.x && c.aabbMin.y >= p.aabbMin.y && c.aabbMin.z >= p.aabbMin.z &&
+			c.aabbMax.x <= p.aabbMax.x && c.aabbMax.y <= p.aabbMax.y && c.aabbMax.z <= p.aabbMax.z;
+	};
+	while (sp > 0 && !msg[0])
+	{
+		const uint32_t i = stack[--sp];
+		const MBVHNode& n = mbvhNode[i];
+		if (n.isLeaf())
+		{
+			if ((uint64_t)n.firstTri + n.triCount > idxCount) { snprintf( msg, sizeof( msg ), "leaf %u indexes past idxCount", i ); break; }
+			for (uint32_t j = n.firstTri; j < n.firstTri + n.triCount; j++) if (seen[j]++) snprintf( msg, sizeof( msg ), "index slot %u referenced twice", j );
+			refs += n.triCount;
+			continue;
+		}
+		if (2 > n.childCount || n.childCount > (uint32_t)M) { snprintf( msg, sizeof( msg ), "node %u has %u children", i, n.childCount ); break; }
+		for (uint32_t j = 0; j < n.childCount && !msg[0]; j++)
+		{
+			const uint32_t c = n.child[j];
+			if (c <= i || c >= usedNodes || c != n.child[0] + j) snprintf( msg, sizeof( msg ), "node %u: child %u out of place", i, c );
+			else if (reached[c]++) snprintf( msg, sizeof( msg ), "node %u reached twice", c );
+			else if (!inside( mbvhNode[c], n )) snprintf( msg, sizeof( msg ), "child %u sticks out of node %u", c, i );
+			else if (sp >= TINYBVH_MAX_DEPTH * M) snprintf( msg, sizeof( msg ), "tree deeper than TINYBVH_MAX_DEPTH" );
+			else stack[sp++] = c;
+		}
+	}
+	if (!msg[0] && refs != idxCount) snprintf( msg, sizeof( msg ), "%u references in leaves, idxCount is %u", refs, idxCount );
+	for (uint32_t i = 0; i < usedNodes && !msg[0]; i++) if (!reached[i]) snprintf( msg, sizeof( msg ), "node %u is unreachable", i );
+	context.free( seen, context.userdata );
+	if (msg[0] && reason) *reason = msg;
+	return !msg[0];
+}
+
+namespace detail {
+
+template <int W> WideCPU<W>::~WideCPU() { Free( node ), Free( block ); }
+
+template <int W> bool WideCPU<W>::ConvertFrom( const BVH& source )
+{
+	return mbvh.ConvertFrom( source, leafPrims ) && ConvertFrom( mbvh );
+}
+
+// MBVH<W> -> WideCPU<W>: one node per interior MBVH node (depth first, so children follow their
+// parent), its leaf children inlined as runs of 4-triangle blocks.
+template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
+{
+	lastError[0] = 0;
+	usedNodes = usedBlocks = 0;
+	if (&source != &mbvh && !mbvh.ConvertFrom( source.bvh, leafPrims )) { Fail( mbvh.LastError() ); return false; }
+	if (bvh.customGetAABB) { Fail( "BVH4_CPU / BVH8_CPU: custom geometry is not supported (triangles only)" ); return false; }
+	typedef typename MBVH<W>::MBVHNode MNode;
+	const MNode* src = mbvh.mbvhNode;
+	if (!src) { Fail( "BVH4_CPU / BVH8_CPU: the MBVH is empty (out of memory?)" ); return false; }
+	uint32_t nodes = 1, blocks = 0;  // the root is always a node of ours, even over a single leaf
+	for (uint32_t i = 0; i < mbvh.usedNodes; i++)
+		if (src[i].isLeaf()) blocks += ( src[i].triCount + 3 ) / 4; else nodes += i > 0 ? 1 : 0;
+	auto grow = [this]( auto*& buffer, uint32_t& capacity, uint32_t need ) {
+		if (need <= capacity && buffer) return true;
+		Free( buffer );
+		buffer = (typename std::remove_reference<decltype( buffer )>::type)Allocate( (size_t)( need ? need : 1 ) * sizeof( *buffer ) );
+		capacity = buffer ? need : 0;
+		return buffer != nullptr;
+	};
+	if (!grow( node, allocatedNodes, nodes ) || !grow( block, allocatedBlocks, blocks )) return false;  // reported; rays miss
+	triCount = mbvh.triCount, idxCount = mbvh.idxCount, aabbMin = mbvh.aabbMin, aabbMax = mbvh.aabbMax;
+	c_trav = mbvh.c_trav, c_int = mbvh.c_int;
+	// A leaf's triangles, 4 per block; the last block's unused lanes stay zero.
+	auto emitLeaf = [&]( const MNode& leaf ) {
+		const uint32_t first = usedBlocks, count = ( leaf.triCount + 3 ) / 4;
+		memset( block + first, 0, count * sizeof( LeafBlock ) );
+		for (uint32_t i = 0; i < leaf.triCount; i++)
+		{
+			LeafBlock& b = block[first + i / 4];
+			const uint32_t lane = i & 3, prim = bvh.primIdx[leaf.firstTri + i];
+			uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
+			if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
+			const bvhvec4 &v0 = bvh.verts[vi[0]], &v1 = bvh.verts[vi[1]], &v2 = bvh.verts[vi[2]];
+			for (int a = 0; a < 3; a++)
+				b.v0[a][lane] = v0[a], b.e1[a][lane] = v1[a] - v0[a], b.e2[a][lane] = v2[a] - v0[a];
+			b.prim[lane] = prim;
+		}
+		for (uint32_t i = 0; i + 1 < count; i++) block[first + i].prim[0] |= CONTINUE_BIT;
+		usedBlocks += count;
+		return LEAF_BIT | first;
+	};
+	// Fills our node dst with the given MBVH children; interior ones are queued.
+	struct Item { uint32_t src, dst; } stack[TINYBVH_MAX_DEPTH * W + 1];
+	uint32_t sp = 0;
+	auto fill = [&]( uint32_t dst, const uint32_t* children, uint32_t count ) {
+		Node& n = node[dst];
+		for (int a = 0; a < 3; a++) for (int i = 0; i < W; i++) n.bounds[2 * a][i] = 1e30f, n.bounds[2 * a + 1][i] = -1e30f;
+		for (int i = 0; i < W; i++) n.child[i] = 0, n.dummy[i] = 0;
+		for (uint32_t i = 0; i < count; i++)
+		{
+			const MNode& c = src[children[i]];
+			for (int a = 0; a < 3; a++) n.bounds[2 * a][i] = c.aabbMin[a], n.bounds[2 * a + 1][i] = c.aabbMax[a];
+			if (c.isLeaf()) n.child[i] = emitLeaf( c );
+			else n.child[i] = usedNodes++, stack[sp++] = { children[i], n.child[i] };
+		}
+	};
+	usedNodes = 1;
+	if (src[0].isLeaf()) { const uint32_t only = 0; fill( 0, &only, 1 ); }
+	else fill( 0, src[0].child, mbvh.idxCount ? src[0].childCount : 0 );
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		fill( it.dst, src[it.src].child, src[it.src].childCount );
+	}
+	return true;
+}
+
+template <int W> bool WideCPU<W>::Refit()
+{
+	mbvh.Refit();
+	return ConvertFrom( mbvh );
+}
+
+} // namespace detail
+
 // ==== [convert.gpu] ================================================================================
+// BVH -> BVH_GPU in one depth-first pass; MBVH<4> -> BVH4_GPU and MBVH<8> -> BVH8_CWBVH quantise the
+// child boxes (QuantiseChildren) and copy the triangles in leaf order (no index indirection).
+
+namespace detail {
+
+// Why a source cannot become a GPU layout, or nullptr.
+inline const char* GPUSourceProblem( const BVH& bvh )
+{
+	if (bvh.customGetAABB) return "GPU layouts: custom geometry is not supported (triangles only)";
+	if (bvh.idxCount > 0 && ( !bvh.verts || !bvh.bvhNode || !bvh.primIdx )) return "GPU layouts: the source BVH has no triangle data";
+	return nullptr;
+}
+
+inline const bvhvec4& GPUVertex( const BVH& bvh, const uint32_t prim, const uint32_t k )
+{
+	const size_t i = (size_t)prim * 3 + k;
+	return bvh.verts[bvh.vertIdx ? bvh.vertIdx[i] : i];
+}
+
+// FNV-1a over the coordinates of primCount triangles: what a CWBVH file records of its vertices.
+inline uint64_t GPUVertexHash( const bvhvec4slice& verts, const uint32_t* indices, const uint32_t primCount )
+{
+	uint64_t h = 14695981039346656037ull;
+	for (size_t i = 0; i < (size_t)primCount * 3; i++)
+	{
+		const size_t v = indices ? indices[i] : i;
+		uint32_t bits[3] = { 0, 0, 0 };
+		if (v < verts.count) memcpy( bits, &verts[v].x, 12 );
+		for (int k = 0; k < 3; k++) for (int b = 0; b < 4; b++) h = ( h ^ ( ( bits[k] >> ( 8 * b ) ) & 255 ) ) * 1099511628211ull;
+	}
+	return h;
+}
+
+inline void GPUFillTriangle( GPUTriangle& t, const BVH& bvh, const uint32_t prim, const bool last )
+{
+	const bvhvec4 &a = GPUVertex( bvh, prim, 0 ), &b = GPUVertex( bvh, prim, 1 ), &c = GPUVertex( bvh, prim, 2 );
+	t = GPUTriangle{ a.x, a.y, a.z, prim, b.x, b.y, b.z, last ? 1u : 0u, c.x, c.y, c.z, 0 };
+}
+
+inline void GPUTriangleBox( const BVH& bvh, const uint32_t prim, bvhvec3& bmin, bvhvec3& bmax )
+{
+	const bvhvec3 a = GPUVertex( bvh, prim, 0 ), b = GPUVertex( bvh, prim, 1 ), c = GPUVertex( bvh, prim, 2 );
+	bmin = tinybvh_min( tinybvh_min( bmin, a ), tinybvh_min( b, c ) ), bmax = tinybvh_max( tinybvh_max( bmax, a ), tinybvh_max( b, c ) );
+}
+
+// Quantises n child boxes (Ylitie et al. 2017, section 3.1) on the grid p + q * 2^k per axis: p the
+// minimum of their union, 2^k the smallest power of two with 255 steps covering the union. Each plane
+// is rounded outward and then checked in the kernel's own float arithmetic (p + q * scale: the product
+// is exact, one rounding) and moved out further if rounding made it cut the box: the quantised box
+// always contains the child, so quantisation never loses a hit. Writes p, the exponent bytes (x, y,
+// z in bits 0..23 of e) and the bytes of child i into byte i % 4 of the words lo/hi[axis][i / 4].
+template <uint32_t N> void QuantiseChildren( const bvhvec3* bmin, const bvhvec3* bmax, const uint32_t n, float p[3],
+	uint32_t& e, uint32_t lo[3][( N + 3 ) / 4], uint32_t hi[3][( N + 3 ) / 4] )
+{
+	e = 0;
+	for (uint32_t a = 0; a < 3; a++)
+	{
+		float umin = 1e30f, umax = -1e30f;
+		for (uint32_t i = 0; i < n; i++) umin = tinybvh_min( umin, bmin[i][a] ), umax = tinybvh_max( umax, bmax[i][a] );
+		if (n == 0) umin = umax = 0;
+		p[a] = umin;
+		uint32_t eb = 0;  // biased exponent; 0: a flat axis, spacing 0
+		if (umax > umin)
+		{
+			const float step = ( umax - umin ) / 255.0f;
+			uint32_t bits;
+			memcpy( &bits, &step, 4 );
+			eb = ( bits >> 23 ) & 255;
+			if (eb < 1) eb = 1;
+			for (;; eb++)
+			{
+				const uint32_t sb = eb << 23;
+				float s;
+				memcpy( &s, &sb, 4 );
+				if (umin + 255.0f * s >= umax) break;
+			}
+		}
+		e |= eb << ( 8 * a );
+		const uint32_t sb = eb << 23;
+		float s;
+		memcpy( &s, &sb, 4 );
+		for (uint32_t w = 0; w < ( N + 3 ) / 4; w++) lo[a][w] = hi[a][w] = 0;
+		for (uint32_t i = 0; i < n; i++)
+		{
+			uint32_t ql = 0, qh = 0;
+			if (s > 0)
+			{
+				const float fl = std::floor( ( bmin[i][a] - umin ) / s ), fh = std::ceil( ( bmax[i][a] - umin ) / s );
+				ql = fl <= 0 ? 0 : fl >= 255 ? 255 : (uint32_t)fl, qh = fh <= 0 ? 0 : fh >= 255 ? 255 : (uint32_t)fh;
+				while (ql > 0 && umin + (float)ql * s > bmin[i][a]) ql--;
+				while (qh < 255 && umin + (float)qh * s < bmax[i][a]) qh++;
+			}
+			lo[a][i / 4] |= ql << ( 8 * ( i & 3 ) ), hi[a][i / 4] |= qh << ( 8 * ( i & 3 ) );
+		}
+	}
+}
+
+// A growable array allocated through a layout's context (the CWBVH converter cannot size its
+// output before it has split the large leaves).
+template <class T> struct GPUGrowable
+{
+	T* data = nullptr;
+	uint32_t size = 0, capacity = 0;
+	template <class Alloc, class Release> bool Reserve( uint32_t need, Alloc&& alloc, Release&& release )
+	{
+		if (need <= capacity) return true;
+		uint32_t cap = capacity ? capacity : 64;
+		while (cap < need) cap *= 2;
+		T* fresh = (T*)alloc( (size_t)cap * sizeof( T ) );
+		if (!fresh) return false;
+		if (data) memcpy( (void*)fresh, (const void*)data, (size_t)size * sizeof( T ) ), release( data );
+		data = fresh, capacity = cap;
+		return true;
+	}
+};
+
+} // namespace detail
+
+void BVH_GPU::Release()
+{
+	Free( bvhNode ), Free( tris );
+	bvhNode = nullptr, tris = nullptr, usedNodes = 0;
+}
+BVH_GPU::~BVH_GPU() { Release(); }
+
+bool BVH_GPU::ConvertFrom( const BVH& source )
+{
+	lastError[0] = 0;
+	if (&source != &bvh) bvh = source;
+	Release();
+	triCount = bvh.triCount, idxCount = bvh.idxCount, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
+	c_trav = bvh.c_trav, c_int = bvh.c_int;
+	if (const char* why = detail::GPUSourceProblem( bvh )) { Fail( why ); idxCount = 0; return false; }
+	const BVH::BVHNode* src = bvh.bvhNode;
+	const uint32_t interior = bvh.usedNodes / 2 + 1;  // a binary tree of L leaves has L - 1 interior nodes
+	bvhNode = (GPUNode2*)Allocate( (size_t)interior * sizeof( GPUNode2 ) );
+	tris = (GPUTriangle*)Allocate( (size_t)( idxCount ? idxCount : 1 ) * sizeof( GPUTriangle ) );
+	if (!bvhNode || !tris) { Release(); idxCount = 0; return false; }
+	const GPUNode2 empty = { 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0, 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0 };
+	bvhNode[0] = empty;
+	usedNodes = 1;
+	if (idxCount == 0) return true;
+	uint32_t triCursor = 0;
+	// child c of node into side 0 (left) / 1 (right) of dst; an interior child gets its slot later
+	auto place = [&]( GPUNode2& dst, const int side, const BVH::BVHNode& c ) {
+		float* box = side ? &dst.rminx : &dst.lminx;
+		box[0] = c.aabbMin.x, box[1] = c.aabbMin.y, box[2] = c.aabbMin.z, box[4] = c.aabbMax.x, box[5] = c.aabbMax.y, box[6] = c.aabbMax.z;
+		( side ? dst.rightCount : dst.leftCount ) = c.triCount;
+		if (!c.isLeaf()) return;
+		( side ? dst.right : dst.left ) = triCursor;
+		for (uint32_t i = 0; i < c.triCount; i++)
+			detail::GPUFillTriangle( tris[triCursor++], bvh, bvh.primIdx[c.leftFirst + i], i + 1 == c.triCount );
+	};
+	if (src[0].isLeaf()) { place( bvhNode[0], 0, src[0] ); return true; }
+	// depth first: each interior node takes the next slot when it is popped (left subtree first)
+	struct Item { uint32_t src, parent, side, depth; } stack[2 * GPU_STACK_BVH2 + 2];
+	uint32_t sp = 0;
+	stack[sp++] = { 0, 0, 2, 1 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		if (it.depth > GPU_STACK_BVH2) { Fail( "BVH_GPU::ConvertFrom: the tree is deeper than the kernel stack (GPU_STACK_BVH2)" ); Release(); idxCount = 0; return false; }
+		const uint32_t self = it.side == 2 ? 0 : usedNodes++;
+		if (it.side == 0) bvhNode[it.parent].left = self;
+		if (it.side == 1) bvhNode[it.parent].right = self;
+		GPUNode2& node = bvhNode[self];
+		node = empty;
+		const BVH::BVHNode &l = src[src[it.src].leftFirst], &r = src[src[it.src].leftFirst + 1];
+		place( node, 0, l ), place( node, 1, r );
+		if (!r.isLeaf()) stack[sp++] = { src[it.src].leftFirst + 1, self, 1, it.depth + 1 };
+		if (!l.isLeaf()) stack[sp++] = { src[it.src].leftFirst, self, 0, it.depth + 1 };
+	}
+	return true;
+}
+
+void BVH4_GPU::Release()
+{
+	Free( bvh4Data );
+	bvh4Data = nullptr, blocks = 0;
+}
+BVH4_GPU::~BVH4_GPU() { Release(); }
+
+bool BVH4_GPU::ConvertFrom( const BVH& source )
+{
+	lastError[0] = 0;
+	if (const char* why = detail::GPUSourceProblem( source )) { Fail( why ); Release(); idxCount = 0; return false; }
+	MBVH<4> wide( context );
+	if (!wide.ConvertFrom( source )) { Fail( wide.LastError() ); Release(); idxCount = 0; return false; }
+	return ConvertFrom( wide );
+}
+
+bool BVH4_GPU::ConvertFrom( const MBVH<4>& source )
+{
+	lastError[0] = 0;
+	if (&source.bvh != &bvh) bvh = source.bvh;
+	Release();
+	triCount = bvh.triCount, idxCount = bvh.idxCount, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
+	c_trav = bvh.c_trav, c_int = bvh.c_int;
+	if (const char* why = detail::GPUSourceProblem( bvh )) { Fail( why ); idxCount = 0; return false; }
+	typedef MBVH<4>::MBVHNode WNode;
+	const WNode* src = source.mbvhNode;
+	const bool rootLeaf = idxCount > 0 && src[0].isLeaf();
+	uint32_t interior = 1;
+	if (idxCount > 0 && !rootLeaf) for (uint32_t i = 1; i < source.usedNodes; i++) interior += src[i].isLeaf() ? 0 : 1;
+	const uint32_t need = interior * 4 + idxCount * 3;
+	bvh4Data = (bvhvec4*)Allocate( (size_t)need * sizeof( bvhvec4 ) );
+	if (!bvh4Data) { idxCount = 0; return false; }
+	memset( (void*)bvh4Data, 0, (size_t)need * sizeof( bvhvec4 ) );
+	blocks = 4;  // the root
+	if (idxCount == 0) return true;
+	// node at block 'at' from the children of src node s (the root leaf: itself as the only child)
+	auto emit = [&]( const uint32_t at, const uint32_t* child, const uint32_t n, const WNode* const* nodes ) {
+		GPUNode4& dst = *(GPUNode4*)( bvh4Data + at );
+		bvhvec3 bmin[4], bmax[4];
+		float p[3];
+		for (uint32_t i = 0; i < n; i++) bmin[i] = nodes[i]->aabbMin, bmax[i] = nodes[i]->aabbMax;
+		detail::QuantiseChildren<4>( bmin, bmax, n, p, dst.e, (uint32_t( * )[1])dst.qlo, (uint32_t( * )[1])dst.qhi );
+		dst.px = p[0], dst.py = p[1], dst.pz = p[2];
+		for (uint32_t i = 0; i < n; i++)
+		{
+			if (!nodes[i]->isLeaf()) { dst.child[i] = child[i]; continue; }  // patched with the block when emitted
+			dst.child[i] = 0x80000000u | blocks;
+			GPUTriangle* t = (GPUTriangle*)( bvh4Data + blocks );
+			for (uint32_t k = 0; k < nodes[i]->triCount; k++)
+				detail::GPUFillTriangle( t[k], bvh, bvh.primIdx[nodes[i]->firstTri + k], k + 1 == nodes[i]->triCount );
+			blocks += 3 * nodes[i]->triCount;
+		}
+	};
+	if (rootLeaf)
+	{
+		const WNode* self = &src[0];
+		emit( 0, nullptr, 1, &self );
+		return true;
+	}
+	// depth first: a node, its leaves' triangles, then its interior children
+	struct Item { uint32_t src, at, depth; } stack[GPU_STACK_BVH4 + 8];
+	uint32_t sp = 0;
+	stack[sp++] = { 0, 0, 1 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		if (3 * it.depth > GPU_STACK_BVH4) { Fail( "BVH4_GPU::ConvertFrom: the tree is deeper than the kernel stack (GPU_STACK_BVH4)" ); Release(); idxCount = 0; return false; }
+		const WNode& s = src[it.src];
+		const WNode* nodes[4];
+		for (uint32_t i = 0; i < s.childCount; i++) nodes[i] = &src[s.child[i]];
+		emit( it.at, s.child, s.childCount, nodes );
+		GPUNode4& dst = *(GPUNode4*)( bvh4Data + it.at );
+		for (int i = (int)s.childCount - 1; i >= 0; i--) if (!nodes[i]->isLeaf())
+		{
+			stack[sp++] = { dst.child[i], 0, it.depth + 1 };
+			dst.child[i] = 0;  // placeholder; set when the child is placed
+		}
+		// place the interior children now, in order, so their blocks follow this node's triangles
+		for (uint32_t k = sp, i = 0; i < s.childCount; i++) if (!nodes[i]->isLeaf())
+		{
+			Item& child = stack[--k];
+			child.at = blocks, blocks += 4;
+			dst.child[i] = child.at;
+		}
+	}
+	return true;
+}
+
+void BVH8_CWBVH::Release()
+{
+	Free( bvh8Node ), Free( bvh8Tris );
+	bvh8Node = nullptr, bvh8Tris = nullptr, usedNodes = usedTris = 0;
+}
+BVH8_CWBVH::~BVH8_CWBVH() { Release(); }
+
+bool BVH8_CWBVH::ConvertFrom( const BVH& source )
+{
+	lastError[0] = 0;
+	if (const char* why = detail::GPUSourceProblem( source )) { Fail( why ); Release(); idxCount = 0; return false; }
+	MBVH<8> wide( context );
+	if (!wide.ConvertFrom( source )) { Fail( wide.LastError() ); Release(); idxCount = 0; return false; }
+	return ConvertFrom( wide );
+}
+
+// One CWBVH node per task, in the order the tasks are made (breadth first, so that the interior
+// children of a node are contiguous, as the format needs). A task is an MBVH node or, for a source
+// leaf of more than 3 triangles that does not fit in its parent's free slots as leaves of 3, a
+// range of primitives split here: sorted along the longest centroid axis, cut into up to 8 chunks.
+bool BVH8_CWBVH::ConvertFrom( const MBVH<8>& source )
+{
+	lastError[0] = 0;
+	if (&source.bvh != &bvh) bvh = source.bvh;
+	Release();
+	triCount = bvh.triCount, idxCount = bvh.idxCount, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
+	c_trav = bvh.c_trav, c_int = bvh.c_int;
+	if (const char* why = detail::GPUSourceProblem( bvh )) { Fail( why ); idxCount = 0; return false; }
+	typedef MBVH<8>::MBVHNode WNode;
+	struct Task { uint32_t mbvh, first, count, depth; };          // count > 0: primitives [first, first + count)
+	struct Item { bvhvec3 bmin, bmax; uint32_t mbvh, first, count; };  // count 0: MBVH node; 1..3: leaf; more: range
+	const WNode* src = source.mbvhNode;
+	auto alloc = [this]( size_t bytes ) { return Allocate( bytes ); };
+	auto release = [this]( void* p ) { Free( p ); };
+	detail::GPUGrowable<Task> tasks;
+	detail::GPUGrowable<GPUNodeCW> nodes;
+	uint32_t* prims = (uint32_t*)Allocate( (size_t)( idxCount ? idxCount : 1 ) * 4 );
+	bvh8Tris = (GPUTriangle*)Allocate( (size_t)( idxCount ? idxCount : 1 ) * sizeof( GPUTriangle ) );
+	bool ok = prims && bvh8Tris && tasks.Reserve( 1, alloc, release ) && nodes.Reserve( 1, alloc, release );
+	if (ok && idxCount > 0) memcpy( prims, bvh.primIdx, (size_t)idxCount * 4 );
+	if (ok)
+	{
+		tasks.size = nodes.size = 1;
+		tasks.data[0] = Task{ 0, 0, 0, 1 };
+		memset( (void*)nodes.data, 0, sizeof( GPUNodeCW ) );
+		if (idxCount > 0 && src[0].isLeaf()) tasks.data[0].first = src[0].firstTri, tasks.data[0].count = src[0].triCount;
+	}
+	auto rangeBox = [&]( Item& it ) {
+		it.bmin = bvhvec3( 1e30f ), it.bmax = bvhvec3( -1e30f );
+		for (uint32_t i = 0; i < it.count; i++) detail::GPUTriangleBox( bvh, prims[it.first + i], it.bmin, it.bmax );
+	};
+	// up to 8 items from a range: leaves of 3 when it has at most 24 primitives, else 8 chunks
+	auto split = [&]( const uint32_t first, const uint32_t count, Item* out ) {
+		bvhvec3 cmin( 1e30f ), cmax( -1e30f );
+		auto centre = [&]( const uint32_t prim ) {
+			bvhvec3 bmin( 1e30f ), bmax( -1e30f );
+			detail::GPUTriangleBox( bvh, prim, bmin, bmax );
+			return bmin + bmax;
+		};
+		for (uint32_t i = 0; i < count; i++) { const bvhvec3 c = centre( prims[first + i] ); cmin = tinybvh_min( cmin, c ), cmax = tinybvh_max( cmax, c ); }
+		const bvhvec3 ext = cmax - cmin;
+		const int axis = ext.x > ext.y ? ( ext.x > ext.z ? 0 : 2 ) : ( ext.y > ext.z ? 1 : 2 );
+		std::sort( prims + first, prims + first + count, [&]( uint32_t a, uint32_t b ) {
+			const float ca = centre( a )[axis], cb = centre( b )[axis];
+			return ca < cb || ( ca == cb && a < b );
+		} );
+		const uint32_t chunk = count <= 8 * GPU_CWBVH_MAX_LEAF ? (uint32_t)GPU_CWBVH_MAX_LEAF : ( count + 7 ) / 8;
+		uint32_t n = 0;
+		for (uint32_t at = 0; at < count; at += chunk, n++)
+		{
+			out[n].mbvh = 0, out[n].first = first + at, out[n].count = std::min( chunk, count - at );
+			rangeBox( out[n] );
+		}
+		return n;
+	};
+	for (uint32_t ni = 0; ok && ni < tasks.size && idxCount > 0; ni++)
+	{
+		const Task task = tasks.data[ni];
+		if (task.depth > GPU_STACK_CWBVH) { Fail( "BVH8_CWBVH::ConvertFrom: the tree is deeper than the kernel stack (GPU_STACK_CWBVH)" ); ok = false; break; }
+		// gather the children
+		Item item[8];
+		uint32_t n = 0;
+		if (task.count > 0) n = split( task.first, task.count, item );
+		else for (uint32_t i = 0; i < src[task.mbvh].childCount; i++)
+		{
+			const WNode& c = src[src[task.mbvh].child[i]];
+			item[n++] = Item{ c.aabbMin, c.aabbMax, src[task.mbvh].child[i], c.isLeaf() ? c.firstTri : 0, c.triCount };
+		}
+		// open large leaves into leaves of 3 while the slots last (smallest first)
+		while (true)
+		{
+			int best = -1;
+			for (uint32_t i = 0; i < n; i++) if (item[i].count > GPU_CWBVH_MAX_LEAF && item[i].count <= 8 * GPU_CWBVH_MAX_LEAF &&
+				n - 1 + ( item[i].count + 2 ) / 3 <= 8 && ( best < 0 || item[i].count < item[best].count )) best = (int)i;
+			if (best < 0) break;
+			Item opened[8];
+			const uint32_t k = split( item[best].first, item[best].count, opened );
+			item[best] = opened[0];
+			for (uint32_t i = 1; i < k; i++) item[n++] = opened[i];
+		}
+		// slots by octant (Ylitie et al. 2017, section 3.2): slot s suits the child that lies furthest
+		// against the direction with signs (s & 4, s & 2, s & 1 set: negative); greedy assignment
+		bvhvec3 pmin( 1e30f ), pmax( -1e30f );
+		for (uint32_t i = 0; i < n; i++) pmin = tinybvh_min( pmin, item[i].bmin ), pmax = tinybvh_max( pmax, item[i].bmax );
+		const bvhvec3 pc = ( pmin + pmax ) * 0.5f;
+		int slotOf[8], itemIn[8];
+		for (int i = 0; i < 8; i++) slotOf[i] = itemIn[i] = -1;
+		for (uint32_t round = 0; round < n; round++)
+		{
+			float bestCost = 1e38f;
+			int bs = 0, bi = 0;
+			for (int s = 0; s < 8; s++) if (itemIn[s] < 0) for (uint32_t i = 0; i < n; i++) if (slotOf[i] < 0)
+			{
+				const bvhvec3 d = ( item[i].bmin + item[i].bmax ) * 0.5f - pc;
+				const float cost = ( s & 4 ? -d.x : d.x ) + ( s & 2 ? -d.y : d.y ) + ( s & 1 ? -d.z : d.z );
+				if (cost < bestCost) bestCost = cost, bs = s, bi = (int)i;
+			}
+			slotOf[bi] = bs, itemIn[bs] = bi;
+		}
+		// the node: quantised boxes by slot, interior children as new tasks, leaf triangles appended
+		bvhvec3 bmin[8], bmax[8];
+		for (int s = 0; s < 8; s++)
+			bmin[s] = itemIn[s] < 0 ? pmin : item[itemIn[s]].bmin, bmax[s] = itemIn[s] < 0 ? pmin : item[itemIn[s]].bmax;
+		GPUNodeCW node;
+		memset( &node, 0, sizeof( node ) );
+		float p[3];
+		uint32_t e;
+		detail::QuantiseChildren<8>( bmin, bmax, 8, p, e, (uint32_t( * )[2])node.q, (uint32_t( * )[2])( node.q + 6 ) );
+		node.px = p[0], node.py = p[1], node.pz = p[2];
+		node.childBase = nodes.size, node.triBase = usedTris;
+		uint32_t imask = 0;
+		for (uint32_t s = 0; s < 8 && ok; s++) if (itemIn[s] >= 0)
+		{
+			const Item& it = item[itemIn[s]];
+			uint32_t meta;
+			if (it.count == 0 || it.count > GPU_CWBVH_MAX_LEAF)  // interior: an MBVH node or a range
+			{
+				if (!tasks.Reserve( tasks.size + 1, alloc, release ) || !nodes.Reserve( nodes.size + 1, alloc, release )) { ok = false; break; }
+				tasks.data[tasks.size++] = Task{ it.mbvh, it.first, it.count, task.depth + 1 };
+				nodes.size++;
+				imask |= 1u << s, meta = ( 1u << 5 ) | ( 24 + s );
+			}
+			else
+			{
+				meta = ( ( ( 1u << it.count ) - 1 ) << 5 ) | ( usedTris - node.triBase );
+				for (uint32_t k = 0; k < it.count; k++) detail::GPUFillTriangle( bvh8Tris[usedTris++], bvh, prims[it.first + k], false );
+			}
+			node.meta[s >> 2] |= meta << ( 8 * ( s & 3 ) );
+		}
+		node.eimask = e | ( imask << 24 );
+		nodes.data[ni] = node;
+	}
+	Free( prims );
+	Free( tasks.data );
+	if (!ok) { Free( nodes.data ); Release(); idxCount = 0; return false; }
+	bvh8Node = nodes.data, usedNodes = nodes.size;
+	sourceHash = detail::GPUVertexHash( bvh.verts, bvh.vertIdx, bvh.triCount );
+	return true;
+}
+
+// CWBVH files (here rather than in [io]: the format is this layout's own). Header, then the nodes,
+// then the triangles. Load checks every node and triangle reference, so a corrupt file is refused
+// instead of making traversal read out of bounds.
+namespace detail {
+struct CWBVHFileHeader
+{
+	char magic[8];  // "TBVHCW8" and a zero
+	uint32_t fileVersion, layout, triCount, idxCount, usedNodes, usedTris;
+	float bmin[3], bmax[3];
+	uint64_t vertexHash;
+};
+}
+
+bool BVH8_CWBVH::Save( const char* fileName ) const
+{
+	if (!bvh8Node) { Fail( "BVH8_CWBVH::Save: nothing to save (convert first)" ); return false; }
+	detail::CWBVHFileHeader h;
+	memset( &h, 0, sizeof( h ) );
+	memcpy( h.magic, "TBVHCW8", 8 );
+	h.fileVersion = TINYBVH_FILE_VERSION, h.layout = LAYOUT_CWBVH, h.triCount = triCount, h.idxCount = idxCount;
+	h.usedNodes = usedNodes, h.usedTris = usedTris, h.vertexHash = sourceHash;
+	for (int a = 0; a < 3; a++) h.bmin[a] = aabbMin[a], h.bmax[a] = aabbMax[a];
+	FILE* f = fileName ? fopen( fileName, "wb" ) : nullptr;
+	if (!f) { Fail( "BVH8_CWBVH::Save: cannot open the file for writing" ); return false; }
+	bool ok = fwrite( &h, sizeof( h ), 1, f ) == 1 && fwrite( bvh8Node, sizeof( GPUNodeCW ), usedNodes, f ) == usedNodes &&
+		( usedTris == 0 || fwrite( bvh8Tris, sizeof( GPUTriangle ), usedTris, f ) == usedTris );
+	ok = ( fclose( f ) == 0 ) && ok;
+	if (!ok) Fail( "BVH8_CWBVH::Save: writing failed" );
+	return ok;
+}
+
+bool BVH8_CWBVH::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
+{
+	return LoadFile( fileName, bvhvec4slice( vertices, primCount * 3 ), nullptr, primCount );
+}
+#ifndef NO_INDEXED_GEOMETRY
+bool BVH8_CWBVH::Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
+{
+	uint32_t maxIndex = 0;
+	for (size_t i = 0; i < (size_t)primCount * 3; i++) maxIndex = std::max( maxIndex, indices[i] );
+	return LoadFile( fileName, bvhvec4slice( vertices, primCount ? maxIndex + 1 : 0 ), indices, primCount );
+}
+#endif
+
+bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
+{
+	lastError[0] = 0;
+	Release();
+	bvh = BVH( context );
+	idxCount = 0;
+	FILE* f = fileName ? fopen( fileName, "rb" ) : nullptr;
+	if (!f) { Fail( "BVH8_CWBVH::Load: cannot open the file" ); return false; }
+	detail::CWBVHFileHeader h;
+	const char* why = nullptr;
+	if (fread( &h, sizeof( h ), 1, f ) != 1) why = "BVH8_CWBVH::Load: the file is truncated";
+	else if (memcmp( h.magic, "TBVHCW8", 8 ) != 0 || h.layout != LAYOUT_CWBVH) why = "BVH8_CWBVH::Load: not a CWBVH file";
+	else if (h.fileVersion != TINYBVH_FILE_VERSION) why = "BVH8_CWBVH::Load: the file has another format version";
+	else if (h.triCount != primCount || h.vertexHash != detail::GPUVertexHash( vertices, indices, primCount ))
+		why = "BVH8_CWBVH::Load: the file was made for other vertices";
+	else if (h.usedNodes == 0 || h.usedTris != h.idxCount || h.idxCount > h.triCount) why = "BVH8_CWBVH::Load: the file is corrupt";
+	if (!why)
+	{
+		bvh8Node = (GPUNodeCW*)Allocate( (size_t)h.usedNodes * sizeof( GPUNodeCW ) );
+		bvh8Tris = (GPUTriangle*)Allocate( (size_t)( h.usedTris ? h.usedTris : 1 ) * sizeof( GPUTriangle ) );
+		if (!bvh8Node || !bvh8Tris) why = "";  // reported by Allocate
+		else if (fread( bvh8Node, sizeof( GPUNodeCW ), h.usedNodes, f ) != h.usedNodes ||
+			fread( bvh8Tris, sizeof( GPUTriangle ), h.usedTris, f ) != h.usedTris) why = "BVH8_CWBVH::Load: the file is truncated";
+	}
+	fclose( f );
+	// every reference inside the arrays, children after their parent (so traversal terminates)
+	for (uint32_t i = 0; !why && i < h.usedNodes; i++)
+	{
+		const GPUNodeCW& n = bvh8Node[i];
+		const uint32_t imask = n.eimask >> 24;
+		uint32_t inner = 0;
+		for (uint32_t s = 0; s < 8 && !why; s++)
+		{
+			const uint32_t meta = ( n.meta[s >> 2] >> ( 8 * ( s & 3 ) ) ) & 255;
+			if (imask & ( 1u << s )) { inner++; if (meta != ( ( 1u << 5 ) | ( 24 + s ) )) why = "BVH8_CWBVH::Load: the file is corrupt"; }
+			else if (meta != 0)
+			{
+				const uint32_t bits = meta >> 5, first = meta & 31, k = bits == 7 ? 3 : bits == 3 ? 2 : 1;
+				if (( bits != 1 && bits != 3 && bits != 7 ) || first + k > 24 || (uint64_t)n.triBase + first + k > h.usedTris)
+					why = "BVH8_CWBVH::Load: the file is corrupt";  // the triangle bits must stay below bit 24
+			}
+		}
+		if (!why && inner > 0 && ( n.childBase <= i || (uint64_t)n.childBase + inner > h.usedNodes )) why = "BVH8_CWBVH::Load: the file is corrupt";
+	}
+	for (uint32_t i = 0; !why && i < h.usedTris; i++) if (bvh8Tris[i].prim >= h.triCount) why = "BVH8_CWBVH::Load: the file is corrupt";
+	if (why)
+	{
+		if (*why) Fail( why );
+		Release();
+		return false;
+	}
+	triCount = h.triCount, idxCount = h.idxCount, usedNodes = h.usedNodes, usedTris = h.usedTris, sourceHash = h.vertexHash;
+	aabbMin = bvhvec3( h.bmin[0], h.bmin[1], h.bmin[2] ), aabbMax = bvhvec3( h.bmax[0], h.bmax[1], h.bmax[2] );
+	return true;
+}
 
 namespace detail {
 
 // ==== [trav.common] ================================================================================
 
-// Per-ray constants of the box and triangle tests.
-struct RayQuery
+// Per-ray constants of the box and triangle tests, in the precision R of the layout (float: BVH,
+// BVH_SoA, the wide layouts; double: BVH_Double). One set of tests serves both precisions.
+template <class R> struct RayQueryT
 {
-	float ox, oy, oz, rx, ry, rz;
-	uint32_t nx, ny, nz;   // float offsets in a node of the slab nearest the origin (0..2 min, 4..6 max)
+	R ox, oy, oz, rx, ry, rz;
+	uint32_t nx, ny, nz;   // offsets (in R) in a node of the slab nearest the origin (0..2 min, 4..6 max)
 	uint32_t kx, ky, kz;   // watertight test: kz is the dominant axis of D
-	float sx, sy, sz;      // shear constants
-	float okx, oky, okz;   // origin permuted to (kx, ky, kz)
+	R sx, sy, sz;          // shear constants
+	R okx, oky, okz;       // origin permuted to (kx, ky, kz)
+};
+struct RayQuery : RayQueryT<float>
+{
 #if TINYBVH_SSE
 	__m128 o4[3], r4[3], sign4[3];  // BoxPair: origin and reciprocal per axis; sign masks of rD
 #endif
 };
 
 inline bool Finite3( const bvhvec3& v ) { return std::isfinite( v.x ) && std::isfinite( v.y ) && std::isfinite( v.z ); }
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+inline bool Finite3( const bvhdbl3& v ) { return std::isfinite( v.x ) && std::isfinite( v.y ) && std::isfinite( v.z ); }
+#endif
+template <class V> inline auto Axis( const V& v, uint32_t a ) -> decltype( v.x ) { return a == 0 ? v.x : a == 1 ? v.y : v.z; }
+template <class R> constexpr R Miss() { return std::numeric_limits<R>::infinity(); }
+// Factor that widens slab exits by at least 2 gamma(3) of the precision (see BoxEntryT).
+constexpr float WidenExit( float ) { return 1.0000004f; }
+constexpr double WidenExit( double ) { return 1.000000000000001; }
 
-// False for rays that must miss: NaN/inf origin or direction, zero direction.
-inline bool SetupQuery( const Ray& ray, RayQuery& q )
+// False for rays that must miss: NaN/inf origin or direction, zero direction. V: bvhvec3 or bvhdbl3.
+template <class R, class V> inline bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
 {
-	if (!Finite3( ray.O ) || !Finite3( ray.D ) || ( ray.D.x == 0 && ray.D.y == 0 && ray.D.z == 0 )) return false;
-	q.ox = ray.O.x, q.oy = ray.O.y, q.oz = ray.O.z, q.rx = ray.rD.x, q.ry = ray.rD.y, q.rz = ray.rD.z;
+	if (!Finite3( O ) || !Finite3( D ) || ( D.x == 0 && D.y == 0 && D.z == 0 )) return false;
+	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
 	// Near slab by the sign bit, so -0.0 behaves as a negative direction.
-	q.nx = std::signbit( ray.rD.x ) ? 4 : 0, q.ny = std::signbit( ray.rD.y ) ? 5 : 1, q.nz = std::signbit( ray.rD.z ) ? 6 : 2;
+	q.nx = std::signbit( rD.x ) ? 4 : 0, q.ny = std::signbit( rD.y ) ? 5 : 1, q.nz = std::signbit( rD.z ) ? 6 : 2;
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
-	const float ax = std::fabs( ray.D.x ), ay = std::fabs( ray.D.y ), az = std::fabs( ray.D.z );
+	const R ax = std::fabs( D.x ), ay = std::fabs( D.y ), az = std::fabs( D.z );
 	q.kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
 	q.kx = q.kz == 2 ? 0 : q.kz + 1, q.ky = q.kx == 2 ? 0 : q.kx + 1;
-	if (ray.D[(int)q.kz] < 0) std::swap( q.kx, q.ky );  // keep the winding, as the paper does
-	q.sz = 1.0f / ray.D[(int)q.kz], q.sx = ray.D[(int)q.kx] * q.sz, q.sy = ray.D[(int)q.ky] * q.sz;
-	q.okx = ray.O[(int)q.kx], q.oky = ray.O[(int)q.ky], q.okz = ray.O[(int)q.kz];
+	if (Axis( D, q.kz ) < 0) std::swap( q.kx, q.ky );  // keep the winding, as the paper does
+	q.sz = R( 1 ) / Axis( D, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;
+	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
+	return true;
+}
+
+inline bool SetupQuery( const Ray& ray, RayQuery& q )
+{
+	if (!SetupQueryT<float>( ray.O, ray.D, ray.rD, q )) return false;
 #if TINYBVH_SSE
 	for (int a = 0; a < 3; a++)
 	{
@@ -1325,6 +4379,11 @@ inline bool SetupQuery( const Ray& ray, RayQuery& q )
 #endif
 	return true;
 }
+template <class RayT> struct QueryFor { typedef RayQuery type; };  // the query of each ray type
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+template <> struct QueryFor<RayEx> { typedef RayQueryT<double> type; };
+inline bool SetupQuery( const RayEx& ray, RayQueryT<double>& q ) { return SetupQueryT<double>( ray.O, ray.D, ray.rD, q ); }
+#endif
 
 static const float kMiss = std::numeric_limits<float>::infinity();
 
@@ -1333,18 +4392,19 @@ static const float kMiss = std::numeric_limits<float>::infinity();
 // plane; the compare-selects below drop NaNs, which is right there (the ray runs inside the closed
 // slab). The exit distance is widened by 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal") so rounding
 // never loses a box that the triangle test would hit. Returns the entry distance or kMiss.
-inline float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float tmax )
+// b: a box as [min x, y, z, -, max x, y, z] in R (the layout of BVH::BVHNode and BVH_Double's node).
+template <class R> inline R BoxEntryT( const R* b, const RayQueryT<R>& q, const R tmax )
 {
-	const float* b = &node.aabbMin.x;
-	const float txn = ( b[q.nx] - q.ox ) * q.rx, txf = ( b[q.nx ^ 4] - q.ox ) * q.rx;
-	const float tyn = ( b[q.ny] - q.oy ) * q.ry, tyf = ( b[q.ny ^ 4] - q.oy ) * q.ry;
-	const float tzn = ( b[q.nz] - q.oz ) * q.rz, tzf = ( b[q.nz ^ 4] - q.oz ) * q.rz;
-	float tnear = 0, tfar = kMiss;
+	const R txn = ( b[q.nx] - q.ox ) * q.rx, txf = ( b[q.nx ^ 4] - q.ox ) * q.rx;
+	const R tyn = ( b[q.ny] - q.oy ) * q.ry, tyf = ( b[q.ny ^ 4] - q.oy ) * q.ry;
+	const R tzn = ( b[q.nz] - q.oz ) * q.rz, tzf = ( b[q.nz ^ 4] - q.oz ) * q.rz;
+	R tnear = 0, tfar = Miss<R>();
 	tnear = txn > tnear ? txn : tnear, tnear = tyn > tnear ? tyn : tnear, tnear = tzn > tnear ? tzn : tnear;
 	tfar = txf < tfar ? txf : tfar, tfar = tyf < tfar ? tyf : tfar, tfar = tzf < tfar ? tzf : tfar;
-	tfar *= 1.0000004f;
-	return ( tnear <= tfar && tnear < tmax ) ? tnear : kMiss;
+	tfar *= WidenExit( tfar );
+	return ( tnear <= tfar && tnear < tmax ) ? tnear : Miss<R>();
 }
+inline float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float tmax ) { return BoxEntryT( &node.aabbMin.x, q, tmax ); }
 
 #if TINYBVH_SSE
 // BoxEntry for both children of a pair at once (they are adjacent: 64 bytes). The four boxes are
@@ -1361,13 +4421,10 @@ inline __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 #endif
 }
 
-inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
+// The test on per-axis vectors [min1, max1, min2, max2]: BVH_SoA stores its nodes in this form, the
+// BVH's sibling pairs are transposed into it (BoxPair below).
+inline int BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
-	const float* p = &pair->aabbMin.x;
-	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
-	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );
-	const __m128 ab1 = _mm_unpackhi_ps( A, B ), cd1 = _mm_unpackhi_ps( C, D );
-	__m128 axis[3] = { _mm_movelh_ps( ab0, cd0 ), _mm_movehl_ps( cd0, ab0 ), _mm_movelh_ps( ab1, cd1 ) };
 	__m128 m = _mm_setr_ps( 0, -tmax, 0, -tmax );
 	for (int a = 0; a < 3; a++)
 	{
@@ -1377,6 +4434,16 @@ inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tma
 	const __m128 flipped = _mm_xor_ps( _mm_shuffle_ps( m, m, _MM_SHUFFLE( 2, 3, 0, 1 ) ), _mm_set1_ps( -0.0f ) );
 	d1 = _mm_cvtss_f32( m ), d2 = _mm_cvtss_f32( _mm_movehl_ps( m, m ) );
 	return _mm_movemask_ps( _mm_cmple_ps( m, flipped ) ) & 5;
+}
+
+inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
+{
+	const float* p = &pair->aabbMin.x;
+	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
+	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );
+	const __m128 ab1 = _mm_unpackhi_ps( A, B ), cd1 = _mm_unpackhi_ps( C, D );
+	const __m128 axis[3] = { _mm_movelh_ps( ab0, cd0 ), _mm_movehl_ps( cd0, ab0 ), _mm_movelh_ps( ab1, cd1 ) };
+	return BoxPairAxes( axis, q, tmax, d1, d2 );
 }
 #endif
 
@@ -1388,52 +4455,71 @@ inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tma
 // slips between them, and a degenerate triangle gets exactly zero. This replaces the paper's
 // "redo in double when an edge function is zero" with "always double", at a few percent of traversal
 // time, and also removes float overflow at large coordinates.
-inline bool IntersectTriangle( const bvhvec4& v0, const bvhvec4& v1, const bvhvec4& v2, const RayQuery& q,
-	float& t, float& u, float& v )
+// In double precision (BVH_Double; R = double) the same code shears and evaluates in double: the
+// products are no longer exact, so the test is watertight up to double rounding (not bit-exact).
+template <class R> inline bool IntersectTriangleT( const R* p0, const R* p1, const R* p2, const RayQueryT<R>& q, R& t, R& u, R& v )
 {
-	const float *p0 = &v0.x, *p1 = &v1.x, *p2 = &v2.x;
-	const float az = p0[q.kz] - q.okz, bz = p1[q.kz] - q.okz, cz = p2[q.kz] - q.okz;
-	const float ax = p0[q.kx] - q.okx - q.sx * az, ay = p0[q.ky] - q.oky - q.sy * az;
-	const float bx = p1[q.kx] - q.okx - q.sx * bz, by = p1[q.ky] - q.oky - q.sy * bz;
-	const float cx = p2[q.kx] - q.okx - q.sx * cz, cy = p2[q.ky] - q.oky - q.sy * cz;
+	const R az = p0[q.kz] - q.okz, bz = p1[q.kz] - q.okz, cz = p2[q.kz] - q.okz;
+	const R ax = p0[q.kx] - q.okx - q.sx * az, ay = p0[q.ky] - q.oky - q.sy * az;
+	const R bx = p1[q.kx] - q.okx - q.sx * bz, by = p1[q.ky] - q.oky - q.sy * bz;
+	const R cx = p2[q.kx] - q.okx - q.sx * cz, cy = p2[q.ky] - q.oky - q.sy * cz;
 	const double U = (double)cx * by - (double)cy * bx, V = (double)ax * cy - (double)ay * cx, W = (double)bx * ay - (double)by * ax;
 	if (( U < 0 || V < 0 || W < 0 ) && ( U > 0 || V > 0 || W > 0 )) return false;  // outside an edge
 	const double det = U + V + W;
 	if (det == 0) return false;  // degenerate, or the ray lies in the triangle's plane
 	const double tt = ( U * az + V * bz + W * cz ) * q.sz / det;
 	if (!( tt > 0 && tt < t )) return false;
-	t = (float)tt, u = (float)( V / det ), v = (float)( W / det );
+	t = (R)tt, u = (R)( V / det ), v = (R)( W / det );
 	return true;
+}
+inline bool IntersectTriangle( const bvhvec4& v0, const bvhvec4& v1, const bvhvec4& v2, const RayQuery& q,
+	float& t, float& u, float& v )
+{
+	return IntersectTriangleT( &v0.x, &v1.x, &v2.x, q, t, u, v );
 }
 
 // ==== [trav.bvh] ===================================================================================
-// One loop for closest and any hit (ANY_HIT) over any primitive test. test( prim, tmax ) returns
-// true on a hit closer than tmax, which it lowers. Ordered: the nearer child first, the other pushed.
+// One loop for every binary tree (BVH, BVH_SoA, BVH_Double), closest and any hit (ANY_HIT), any
+// primitive test and either precision R. A Tree says how its nodes are read:
+//   Ref                         what the loop holds and stacks for a node
+//   Root( q, tmax, ref )        false if the ray misses the root box
+//   Leaf( ref, first, count )   true for a leaf over the primitive references first .. first + count
+//   Prim( i )                   the primitive of reference i
+//   Children( ref, q, tmax, c1, d1, c2, d2 )  both children with their entry distances (Miss<R>())
+// test( i, tmax ), for reference i, returns true on a hit closer than tmax, which it lowers (a
+// reference, not the primitive: BVH_SoA keeps its triangles in reference order). Ordered: the nearer
+// child first, the other pushed.
 
-template <class Entry> inline bool Pop( const Entry* stack, uint32_t& sp, uint32_t& node, const float tmax )
+template <class Entry, class Ref, class R> inline bool Pop( const Entry* stack, uint32_t& sp, Ref& node, const R tmax )
 {
 	while (sp > 0) if (stack[--sp].dist < tmax) { node = stack[sp].node; return true; }
 	return false;
 }
 
-template <bool ANY_HIT, class PrimTest>
-inline int32_t TraverseBVH( const BVH& bvh, const RayQuery& q, float& tmax, PrimTest&& test, bool& found )
+template <bool ANY_HIT, class Tree, class Query, class R, class PrimTest>
+inline int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tmaxRef, PrimTest&& test, bool& found )
 {
-	const BVH::BVHNode* nodes = bvh.bvhNode;
+	typedef typename Tree::Ref Ref;
 	found = false;
-	if (BoxEntry( nodes[0], q, tmax ) == kMiss) return 1;
+	// Local copies: the compiler keeps them in registers (through the references it would have to
+	// reload them after every store of the primitive test).
+	const Tree tree = treeRef;
+	R tmax = tmaxRef;
+	struct WriteBack { R& to; const R& from; ~WriteBack() { to = from; } } writeBack{ tmaxRef, tmax };
+	Ref node;
+	if (!tree.Root( q, tmax, node )) return 1;
 	// The stack keeps each pushed node's entry distance: closest-hit queries skip popped nodes that
 	// start beyond the best hit found since they were pushed.
-	struct Entry { uint32_t node; float dist; } stack[TINYBVH_MAX_DEPTH + 1];
-	uint32_t sp = 0, node = 0;
+	struct Entry { Ref node; R dist; } stack[TINYBVH_MAX_DEPTH + 1];
+	uint32_t sp = 0;
 	int32_t steps = 0;
 	while (true)
 	{
 		steps++;
-		const BVH::BVHNode& n = nodes[node];
-		if (n.isLeaf())  // leaf
+		uint32_t first, count;
+		if (tree.Leaf( node, first, count ))  // leaf
 		{
-			for (uint32_t i = 0; i < n.triCount; i++) if (test( bvh.primIdx[n.leftFirst + i], tmax ))
+			for (uint32_t i = 0; i < count; i++) if (test( first + i, tmax ))
 			{
 				found = true;
 				if (ANY_HIT) return steps;
@@ -1441,24 +4527,59 @@ inline int32_t TraverseBVH( const BVH& bvh, const RayQuery& q, float& tmax, Prim
 			if (!Pop( stack, sp, node, tmax )) break;
 			continue;
 		}
-		uint32_t c1 = n.leftFirst, c2 = c1 + 1;  // descend
-#if TINYBVH_SSE
-		float d1, d2;
-		const int mask = BoxPair( nodes + c1, q, tmax, d1, d2 );  // bit 0: child 1, bit 2: child 2
-		d1 = ( mask & 1 ) ? d1 : kMiss, d2 = ( mask & 4 ) ? d2 : kMiss;
-#else
-		float d1 = BoxEntry( nodes[c1], q, tmax ), d2 = BoxEntry( nodes[c2], q, tmax );
-#endif
+		Ref c1, c2;  // descend
+		R d1, d2;
+		tree.Children( node, q, tmax, c1, d1, c2, d2 );
 		if (d2 < d1) std::swap( d1, d2 ), std::swap( c1, c2 );
-		if (d1 == kMiss)  // pop
+		if (d1 == Miss<R>())  // pop
 		{
 			if (!Pop( stack, sp, node, tmax )) break;
 			continue;
 		}
 		node = c1;
-		if (d2 != kMiss) stack[sp++] = { c2, d2 };
+		if (d2 != Miss<R>()) stack[sp++] = { c2, d2 };
 	}
 	return steps;
+}
+
+// BVH (and BVH_Double, with Node = its node): a Ref is a node index; a leaf holds its primitive
+// range, an interior node the index of its child pair.
+template <class Node, class R, class Query> struct BinaryTree
+{
+	const Node* nodes;
+	const uint32_t* primIdx;
+	typedef uint32_t Ref;
+	bool Root( const Query& q, R tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != Miss<R>(); }
+	bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const
+	{
+		first = (uint32_t)nodes[r].leftFirst, count = (uint32_t)nodes[r].triCount;
+		return count > 0;
+	}
+	uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+	void Children( Ref r, const Query& q, R tmax, Ref& c1, R& d1, Ref& c2, R& d2 ) const
+	{
+		c1 = (uint32_t)nodes[r].leftFirst, c2 = c1 + 1;
+		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
+	}
+};
+struct BVHTree : BinaryTree<BVH::BVHNode, float, RayQuery>
+{
+#if TINYBVH_SSE
+	void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	{
+		c1 = nodes[r].leftFirst, c2 = c1 + 1;
+		const int mask = BoxPair( nodes + c1, q, tmax, d1, d2 );  // bit 0: child 1, bit 2: child 2
+		d1 = ( mask & 1 ) ? d1 : kMiss, d2 = ( mask & 4 ) ? d2 : kMiss;
+	}
+#endif
+};
+
+template <bool ANY_HIT, class PrimTest>
+inline int32_t TraverseBVH( const BVH& bvh, const RayQuery& q, float& tmax, PrimTest&& test, bool& found )
+{
+	const uint32_t* primIdx = bvh.primIdx;  // test takes the primitive, TraverseTree gives the reference
+	return TraverseTree<ANY_HIT>( BVHTree{ { bvh.bvhNode, primIdx } }, q, tmax,
+		[&]( uint32_t ref, float& t ) { return test( primIdx[ref], t ); }, found );
 }
 
 // Vertex fetch for plain and indexed triangles.
@@ -1477,6 +4598,12 @@ struct TriangleFetch
 #endif
 		a = &verts[prim * 3], b = &verts[prim * 3 + 1], c = &verts[prim * 3 + 2];
 	}
+	void Get( uint32_t prim, const float*& a, const float*& b, const float*& c ) const
+	{
+		const bvhvec4 *va, *vb, *vc;
+		Get( prim, va, vb, vc );
+		a = &va->x, b = &vb->x, c = &vc->x;
+	}
 };
 
 inline void StoreHit( Ray& ray, uint32_t prim, float t, float u, float v )
@@ -1488,74 +4615,1404 @@ inline void StoreHit( Ray& ray, uint32_t prim, float t, float u, float v )
 	ray.hit.prim = prim | ray.instIdx;  // instIdx holds the instance already shifted into the top bits
 #endif
 }
-
-} // namespace detail
-
-int32_t BVH::Intersect( Ray& ray ) const
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+inline void StoreHit( RayEx& ray, uint32_t prim, double t, double u, double v )
 {
-	detail::RayQuery q;
-	if (!bvhNode || idxCount == 0 || !detail::SetupQuery( ray, q )) return 0;
-	float tmax = ray.hit.t;
+	ray.hit.t = t, ray.hit.u = u, ray.hit.v = v, ray.hit.prim = prim, ray.hit.inst = ray.instIdx;
+}
+#endif
+
+// Vertices of the triangle of primitive reference i: through the reference list and the user's
+// vertices (BVH), or from a copy kept in reference order (BVH_SoA: one fewer dependent load).
+struct IndexedFetch
+{
+	TriangleFetch tri;
+	const uint32_t* primIdx;
+	template <class R> void Get( uint32_t i, const R*& a, const R*& b, const R*& c ) const { tri.Get( primIdx[i], a, b, c ); }
+};
+struct RefOrderFetch
+{
+	const bvhvec4* tris;  // 3 per reference
+	void Get( uint32_t i, const float*& a, const float*& b, const float*& c ) const
+	{
+		a = &tris[i * 3].x, b = &tris[i * 3 + 1].x, c = &tris[i * 3 + 2].x;
+	}
+};
+
+// Closest hit and any hit of one ray through a Tree over the primitives of owner (a BVH or a
+// BVH_Double: its idxCount and custom-geometry callbacks; fetch gives the vertices of a primitive
+// reference as R*). What BVH, BVH_SoA and BVH_Double share: they differ in Tree, fetch and R.
+template <class Owner, class Fetch, class Tree, class RayT> inline int32_t ClosestHit( const Owner& owner, const Fetch& fetch,
+	const Tree& tree, RayT& ray )
+{
+	typedef decltype( ray.hit.t ) R;
+	typename QueryFor<RayT>::type q;
+	if (!tree.nodes || owner.idxCount == 0 || !SetupQuery( ray, q )) return 0;
+	R tmax = ray.hit.t;
 	bool found;
 #ifndef NO_CUSTOM_GEOMETRY
-	if (customGetAABB)
+	if (owner.customGetAABB)
 	{
-		if (!customIntersect) return 0;
-		return detail::TraverseBVH<false>( *this, q, tmax, [&]( uint32_t prim, float& t ) {
-			if (!customIntersect( ray, prim ) || !( ray.hit.t < t )) return false;
+		if (!owner.customIntersect) return 0;
+		return TraverseTree<false>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
+			if (!owner.customIntersect( ray, tree.Prim( ref ) ) || !( ray.hit.t < t )) return false;
 			t = ray.hit.t;
 			return true;
 		}, found );
 	}
 #endif
-	const detail::TriangleFetch fetch{ verts, vertIdx };
-	uint32_t bestPrim = 0;
-	float bu = 0, bv = 0;
-	const int32_t steps = detail::TraverseBVH<false>( *this, q, tmax, [&]( uint32_t prim, float& t ) {
-		const bvhvec4 *a, *b, *c;
-		fetch.Get( prim, a, b, c );
-		float u, v;
-		if (!detail::IntersectTriangle( *a, *b, *c, q, t, u, v )) return false;
-		bestPrim = prim, bu = u, bv = v;
+	uint32_t bestRef = 0;
+	R bu = 0, bv = 0;
+	const int32_t steps = TraverseTree<false>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
+		const R *a, *b, *c;
+		fetch.Get( ref, a, b, c );
+		R u, v;
+		if (!IntersectTriangleT( a, b, c, q, t, u, v )) return false;
+		bestRef = ref, bu = u, bv = v;
 		return true;
 	}, found );
-	if (found) detail::StoreHit( ray, bestPrim, tmax, bu, bv );
+	if (found) StoreHit( ray, tree.Prim( bestRef ), tmax, bu, bv );
 	return steps;
 }
 
-bool BVH::IsOccluded( const Ray& ray ) const
+template <class Owner, class Fetch, class Tree, class RayT> inline bool AnyHit( const Owner& owner, const Fetch& fetch,
+	const Tree& tree, const RayT& ray )
 {
-	detail::RayQuery q;
-	if (!bvhNode || idxCount == 0 || !detail::SetupQuery( ray, q )) return false;
-	float tmax = ray.hit.t;
+	typedef decltype( ray.hit.t ) R;
+	typename QueryFor<RayT>::type q;
+	if (!tree.nodes || owner.idxCount == 0 || !SetupQuery( ray, q )) return false;
+	R tmax = ray.hit.t;
 	bool found;
 #ifndef NO_CUSTOM_GEOMETRY
-	if (customGetAABB)
+	if (owner.customGetAABB)
 	{
-		if (!customIsOccluded) return false;
-		detail::TraverseBVH<true>( *this, q, tmax, [&]( uint32_t prim, float& ) { return customIsOccluded( ray, prim ); }, found );
+		if (!owner.customIsOccluded) return false;
+		TraverseTree<true>( tree, q, tmax, [&]( uint32_t ref, R& ) { return owner.customIsOccluded( ray, tree.Prim( ref ) ); }, found );
 		return found;
 	}
 #endif
-	const detail::TriangleFetch fetch{ verts, vertIdx };
-	detail::TraverseBVH<true>( *this, q, tmax, [&]( uint32_t prim, float& t ) {
-		const bvhvec4 *a, *b, *c;
-		fetch.Get( prim, a, b, c );
-		float tt = t, u, v;
-		return detail::IntersectTriangle( *a, *b, *c, q, tt, u, v );
+	TraverseTree<true>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
+		const R *a, *b, *c;
+		fetch.Get( ref, a, b, c );
+		R tt = t, u, v;
+		return IntersectTriangleT( a, b, c, q, tt, u, v );
 	}, found );
 	return found;
 }
 
+} // namespace detail
+
+int32_t BVH::Intersect( Ray& ray ) const
+{
+	return detail::ClosestHit( *this, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::BVHTree{ { bvhNode, primIdx } }, ray );
+}
+
+bool BVH::IsOccluded( const Ray& ray ) const
+{
+	return detail::AnyHit( *this, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::BVHTree{ { bvhNode, primIdx } }, ray );
+}
+
 // ==== [trav.packet] ================================================================================
+// BVH::Intersect256Rays: 256 rays with one origin traverse the BVH together, as a range
+// [first, last) of active rays (Overbeck, Ramamoorthi, Mark 2008, "Large Ray Packets for Real-time
+// Whitted Ray Tracing": a child's range starts at its first ray that hits it and ends after its
+// last). A box the whole packet misses is skipped after one interval-arithmetic test (Boulos et al.
+// 2006, "Geometric and Arithmetic Culling Methods for Entire Ray Packets"), else the rays are tested
+// 8 at a time (AVX; one at a time without it). Same hits as 256 Intersect calls: every per-ray box
+// test accepts at least what BoxEntry / BoxPair accept, and every hit is decided by the same
+// watertight IntersectTriangle with the ray's own RayQuery; the 8-wide float test in front of it
+// only skips rays that certainly miss a triangle (see PacketRejects). Rays whose origin differs from
+// ray 0's, or that are invalid, and custom geometry take the single-ray path.
+
+namespace detail {
+
+struct TINYBVH_ALIGNED( 64 ) Packet256
+{
+	float rx[256], ry[256], rz[256], t[256];      // reciprocal directions; tmax (lowered by hits)
+	float sx[256], sy[256];                       // shear constants of the watertight test
+	float u[256], v[256];
+	uint32_t ref[256];                            // reference of the closest hit so far
+	RayQueryT<float> q[256];                      // each ray's triangle test constants
+	uint8_t uniformK[32];                         // group of 8 shares kx, ky, kz
+	uint8_t hit[256];
+	float ox, oy, oz;
+	float rmin[3], rmax[3];                       // bounds of rD over the packet (interval test)
+	bool interval;                                // all rD finite: the interval test is valid
+};
+
+// Exit widening of the packet's box test: accepts everything BoxEntry (1.0000004 after the product)
+// and BoxPair (1.0000006 on rD before it) accept, with a rounding error to spare.
+static const float kPacketWiden = 1.000001f;
+
+// Interval arithmetic over the packet: every ray's entry is at least the largest lower bound of
+// the per-axis entries, every exit at most the smallest upper bound of the exits; products of one
+// float with the extreme rD are exact bounds because rounding is monotonic.
+inline bool PacketMissesBox( const Packet256& P, const float* b )
+{
+	if (!P.interval) return false;
+	const float o[3] = { P.ox, P.oy, P.oz };
+	float lo = 0, hi = kMiss;
+	for (int a = 0; a < 3; a++)
+	{
+		const float d0 = b[a] - o[a], d1 = b[a + 4] - o[a];
+		const float p0 = d0 * P.rmin[a], p1 = d0 * P.rmax[a], p2 = d1 * P.rmin[a], p3 = d1 * P.rmax[a];
+		const float entry = std::min( std::min( p0, p1 ), std::min( p2, p3 ) );  // lower bound of min(t0, t1)
+		const float exit = std::max( std::max( p0, p1 ), std::max( p2, p3 ) );   // upper bound of max(t0, t1)
+		lo = std::max( lo, entry ), hi = std::min( hi, exit );
+	}
+	return lo > hi * kPacketWiden;
+}
+
+// Which of the 8 rays g .. g + 7 hit box b ([min xyz, -, max xyz]) with entry <= their tmax.
+inline uint32_t PacketBoxMask( const Packet256& P, uint32_t g, const float* b )
+{
+#if TINYBVH_SSE && defined( __AVX__ )
+	const __m256 r[3] = { _mm256_load_ps( P.rx + g ), _mm256_load_ps( P.ry + g ), _mm256_load_ps( P.rz + g ) };
+	const float o[3] = { P.ox, P.oy, P.oz };
+	__m256 tn = _mm256_setzero_ps(), tf = _mm256_set1_ps( kMiss );
+	for (int a = 0; a < 3; a++)
+	{
+		// The sign bit of rD picks the near plane per lane, as BoxEntry does; NaNs are dropped by
+		// max/min (they return the second operand).
+		const __m256 lo = _mm256_set1_ps( b[a] ), hi = _mm256_set1_ps( b[a + 4] ), oa = _mm256_set1_ps( o[a] );
+		const __m256 nearPlane = _mm256_blendv_ps( lo, hi, r[a] ), farPlane = _mm256_blendv_ps( hi, lo, r[a] );
+		tn = _mm256_max_ps( _mm256_mul_ps( _mm256_sub_ps( nearPlane, oa ), r[a] ), tn );
+		tf = _mm256_min_ps( _mm256_mul_ps( _mm256_sub_ps( farPlane, oa ), r[a] ), tf );
+	}
+	tf = _mm256_mul_ps( tf, _mm256_set1_ps( kPacketWiden ) );
+	const __m256 ok = _mm256_and_ps( _mm256_cmp_ps( tn, tf, _CMP_LE_OQ ), _mm256_cmp_ps( tn, _mm256_load_ps( P.t + g ), _CMP_LE_OQ ) );
+	return (uint32_t)_mm256_movemask_ps( ok );
+#else
+	const float o[3] = { P.ox, P.oy, P.oz };
+	const float* r[3] = { P.rx + g, P.ry + g, P.rz + g };
+	uint32_t mask = 0;
+	for (uint32_t l = 0; l < 8; l++)
+	{
+		float tn = 0, tf = kMiss;
+		for (int a = 0; a < 3; a++)
+		{
+			const bool neg = std::signbit( r[a][l] );
+			const float n = ( ( neg ? b[a + 4] : b[a] ) - o[a] ) * r[a][l], f = ( ( neg ? b[a] : b[a + 4] ) - o[a] ) * r[a][l];
+			tn = n > tn ? n : tn, tf = f < tf ? f : tf;
+		}
+		if (tn <= tf * kPacketWiden && tn <= P.t[g + l]) mask |= 1u << l;
+	}
+	return mask;
+#endif
+}
+
+// Bits of lanes g + l with first <= g + l < last.
+inline uint32_t PacketLanes( uint32_t g, uint32_t first, uint32_t last )
+{
+	uint32_t m = 0;
+	for (uint32_t l = 0; l < 8; l++) if (g + l >= first && g + l < last) m |= 1u << l;
+	return m;
+}
+
+// Narrows [first, last) to the rays that hit box b; false if none does.
+inline bool PacketRange( const Packet256& P, const float* b, uint32_t& first, uint32_t& last )
+{
+	if (PacketMissesBox( P, b )) return false;
+	uint32_t f = 256, g = first & ~7u;
+	for (; g < last && f == 256; g += 8)
+	{
+		const uint32_t m = PacketBoxMask( P, g, b ) & PacketLanes( g, first, last );
+		for (uint32_t l = 0; l < 8 && f == 256; l++) if (m >> l & 1) f = g + l;
+	}
+	if (f == 256) return false;
+	for (g = ( last - 1 ) & ~7u;; g -= 8)  // ends: ray f hits
+	{
+		const uint32_t m = PacketBoxMask( P, g, b ) & PacketLanes( g, f, last );
+		if (m) { uint32_t l = 7; while (!( m >> l & 1 )) l--; last = g + l + 1; break; }
+	}
+	first = f;
+	return true;
+}
+
+// Lanes of group g that certainly miss triangle (v0, v1, v2): the watertight test's edge functions
+// in float, 8 rays at once, rejected only where two of them have opposite signs by a margin (1e-5
+// of their scale) far above every rounding difference between this and IntersectTriangle's float
+// shear (a few float ulps), so IntersectTriangle would reject these rays too. Needs the 8 rays to
+// share kx, ky, kz. NaN or overflow compares false: such lanes are not rejected.
+inline uint32_t PacketRejects( const Packet256& P, uint32_t g, const float* v0, const float* v1, const float* v2 )
+{
+#if TINYBVH_SSE && defined( __AVX__ )
+	const RayQueryT<float>& q = P.q[g];
+	const __m256 sx = _mm256_load_ps( P.sx + g ), sy = _mm256_load_ps( P.sy + g );
+	const __m256 asx = _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), sx ), asy = _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), sy );
+	__m256 X[3], Y[3], M[3];
+	const float* v[3] = { v0, v1, v2 };
+	for (int i = 0; i < 3; i++)
+	{
+		const float dz = v[i][q.kz] - q.okz, dx = v[i][q.kx] - q.okx, dy = v[i][q.ky] - q.oky;
+		const __m256 z = _mm256_set1_ps( dz );
+		X[i] = _mm256_sub_ps( _mm256_set1_ps( dx ), _mm256_mul_ps( sx, z ) );
+		Y[i] = _mm256_sub_ps( _mm256_set1_ps( dy ), _mm256_mul_ps( sy, z ) );
+		M[i] = _mm256_add_ps( _mm256_set1_ps( std::fabs( dx ) + std::fabs( dy ) ), _mm256_mul_ps( _mm256_add_ps( asx, asy ), _mm256_set1_ps( std::fabs( dz ) ) ) );
+	}
+	const __m256 k = _mm256_set1_ps( 1e-5f );
+	const __m256 U = _mm256_sub_ps( _mm256_mul_ps( X[2], Y[1] ), _mm256_mul_ps( Y[2], X[1] ) ), mU = _mm256_mul_ps( k, _mm256_mul_ps( M[1], M[2] ) );
+	const __m256 V = _mm256_sub_ps( _mm256_mul_ps( X[0], Y[2] ), _mm256_mul_ps( Y[0], X[2] ) ), mV = _mm256_mul_ps( k, _mm256_mul_ps( M[0], M[2] ) );
+	const __m256 W = _mm256_sub_ps( _mm256_mul_ps( X[1], Y[0] ), _mm256_mul_ps( Y[1], X[0] ) ), mW = _mm256_mul_ps( k, _mm256_mul_ps( M[0], M[1] ) );
+	const __m256 zero = _mm256_setzero_ps();
+	const __m256 neg = _mm256_or_ps( _mm256_or_ps( _mm256_cmp_ps( _mm256_add_ps( U, mU ), zero, _CMP_LT_OQ ),
+		_mm256_cmp_ps( _mm256_add_ps( V, mV ), zero, _CMP_LT_OQ ) ), _mm256_cmp_ps( _mm256_add_ps( W, mW ), zero, _CMP_LT_OQ ) );
+	const __m256 pos = _mm256_or_ps( _mm256_or_ps( _mm256_cmp_ps( _mm256_sub_ps( U, mU ), zero, _CMP_GT_OQ ),
+		_mm256_cmp_ps( _mm256_sub_ps( V, mV ), zero, _CMP_GT_OQ ) ), _mm256_cmp_ps( _mm256_sub_ps( W, mW ), zero, _CMP_GT_OQ ) );
+	return (uint32_t)_mm256_movemask_ps( _mm256_and_ps( neg, pos ) );
+#else
+	(void)P, (void)g, (void)v0, (void)v1, (void)v2;
+	return 0;  // no prefilter: every lane takes the exact test
+#endif
+}
+
+inline void PacketLeaf( const BVH& bvh, const TriangleFetch& fetch, Packet256& P, const BVH::BVHNode& leaf, uint32_t first, uint32_t last )
+{
+	for (uint32_t g = first & ~7u; g < last; g += 8)
+	{
+		const uint32_t lanes = PacketBoxMask( P, g, &leaf.aabbMin.x ) & PacketLanes( g, first, last );
+		if (!lanes) continue;
+		for (uint32_t j = 0; j < leaf.triCount; j++)
+		{
+			const uint32_t ref = leaf.leftFirst + j;
+			const float *a, *b, *c;
+			fetch.Get( bvh.primIdx[ref], a, b, c );
+			uint32_t m = lanes & ~( P.uniformK[g >> 3] ? PacketRejects( P, g, a, b, c ) : 0u );
+			for (uint32_t l = 0; m; l++, m >>= 1) if (m & 1)
+			{
+				const uint32_t i = g + l;
+				float u, v;
+				if (IntersectTriangleT( a, b, c, P.q[i], P.t[i], u, v )) P.u[i] = u, P.v[i] = v, P.ref[i] = ref, P.hit[i] = 1;
+			}
+		}
+	}
+}
+
+} // namespace detail
+
+void BVH::Intersect256Rays( Ray* first ) const
+{
+	if (!first) return;
+	bool coherent = bvhNode && idxCount > 0 && !customGetAABB;
+	for (uint32_t i = 1; i < 256 && coherent; i++)
+		coherent = first[i].O.x == first[0].O.x && first[i].O.y == first[0].O.y && first[i].O.z == first[0].O.z;
+	// The packet state is 26 KB: from the context rather than the caller's stack.
+	detail::Packet256* heap = coherent ? (detail::Packet256*)context.malloc( sizeof( detail::Packet256 ), context.userdata ) : nullptr;
+	bool valid = heap != nullptr;
+	for (uint32_t i = 0; i < 256 && valid; i++) valid = detail::SetupQueryT<float>( first[i].O, first[i].D, first[i].rD, heap->q[i] );
+	if (!valid)  // incoherent, invalid rays, custom geometry or no memory: one ray at a time
+	{
+		if (heap) context.free( heap, context.userdata );
+		for (uint32_t i = 0; i < 256; i++) Intersect( first[i] );
+		return;
+	}
+	detail::Packet256& P = *heap;
+	// setup
+	P.ox = first[0].O.x, P.oy = first[0].O.y, P.oz = first[0].O.z, P.interval = true;
+	for (int a = 0; a < 3; a++) P.rmin[a] = detail::kMiss, P.rmax[a] = -detail::kMiss;
+	for (uint32_t i = 0; i < 256; i++)
+	{
+		const Ray& r = first[i];
+		P.rx[i] = r.rD.x, P.ry[i] = r.rD.y, P.rz[i] = r.rD.z, P.t[i] = r.hit.t, P.hit[i] = 0;
+		P.sx[i] = P.q[i].sx, P.sy[i] = P.q[i].sy;
+		const float rd[3] = { r.rD.x, r.rD.y, r.rD.z };
+		for (int a = 0; a < 3; a++) P.rmin[a] = std::min( P.rmin[a], rd[a] ), P.rmax[a] = std::max( P.rmax[a], rd[a] );
+		P.interval = P.interval && detail::Finite3( r.rD );
+	}
+	for (uint32_t g = 0; g < 32; g++)
+	{
+		bool same = true;
+		for (uint32_t l = 1; l < 8; l++) same = same && P.q[g * 8 + l].kx == P.q[g * 8].kx && P.q[g * 8 + l].ky == P.q[g * 8].ky;
+		P.uniformK[g] = same ? 1 : 0;  // kx, ky fix kz
+	}
+	// traverse: nearer child first by the sign of ray 0 on the axis that separates the children most
+	const detail::TriangleFetch fetch{ verts, vertIdx };
+	struct Entry { uint32_t node, first, last; } stack[TINYBVH_MAX_DEPTH + 1];
+	uint32_t sp = 0, node = 0, lo = 0, hi = 256;
+	bool active = detail::PacketRange( P, &bvhNode[0].aabbMin.x, lo, hi );
+	while (active)
+	{
+		const BVHNode& n = bvhNode[node];
+		if (n.isLeaf()) detail::PacketLeaf( *this, fetch, P, n, lo, hi );
+		else
+		{
+			const BVHNode &c1 = bvhNode[n.leftFirst], &c2 = bvhNode[n.leftFirst + 1];
+			const bvhvec3 d = ( c2.aabbMin + c2.aabbMax ) - ( c1.aabbMin + c1.aabbMax );
+			const int axis = std::fabs( d.x ) > std::fabs( d.y ) ? ( std::fabs( d.x ) > std::fabs( d.z ) ? 0 : 2 ) : ( std::fabs( d.y ) > std::fabs( d.z ) ? 1 : 2 );
+			const float dir = axis == 0 ? first[0].D.x : axis == 1 ? first[0].D.y : first[0].D.z;
+			const uint32_t nearIdx = ( ( axis == 0 ? d.x : axis == 1 ? d.y : d.z ) >= 0 ) == ( dir >= 0 ) ? n.leftFirst : n.leftFirst + 1;
+			const uint32_t farIdx = nearIdx ^ 1;  // siblings sit at an even index and the next odd one
+			uint32_t nf = lo, nl = hi, ff = lo, fl = hi;
+			const bool hitNear = detail::PacketRange( P, &bvhNode[nearIdx].aabbMin.x, nf, nl );
+			const bool hitFar = detail::PacketRange( P, &bvhNode[farIdx].aabbMin.x, ff, fl );
+			if (hitFar && hitNear) stack[sp++] = { farIdx, ff, fl };
+			if (hitNear) { node = nearIdx, lo = nf, hi = nl; continue; }
+			if (hitFar) { node = farIdx, lo = ff, hi = fl; continue; }
+		}
+		if (sp == 0) break;  // pop
+		sp--, node = stack[sp].node, lo = stack[sp].first, hi = stack[sp].last;
+	}
+	for (uint32_t i = 0; i < 256; i++) if (P.hit[i]) detail::StoreHit( first[i], primIdx[P.ref[i]], P.t[i], P.u[i], P.v[i] );
+	context.free( heap, context.userdata );
+}
 
 // ==== [trav.soa] ===================================================================================
+// BVH_SoA: conversion (here, beside the traversal it serves) and the Tree accessor of TraverseTree.
+
+BVH_SoA::~BVH_SoA() { Free( bvhNode ), Free( tris ); }
+
+#ifndef NO_CUSTOM_GEOMETRY
+void BVH_SoA::Build( void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ), uint32_t primCount )
+{
+	bvh.Build( getAABB, primCount );
+	ConvertFrom( bvh );
+}
+#endif
+
+bool BVH_SoA::Refit()
+{
+	if (!bvh.Refit()) { Fail( bvh.LastError() ); return false; }
+	return ConvertFrom( bvh );
+}
+
+bool BVH_SoA::Optimize( uint32_t iterations, bool extreme )
+{
+	if (!bvh.Optimize( iterations, extreme )) { Fail( bvh.LastError() ); return false; }
+	return ConvertFrom( bvh );
+}
+
+bool BVH_SoA::Save( const char* fileName ) const
+{
+	if (bvh.Save( fileName )) return true;
+	Fail( bvh.LastError() );
+	return false;
+}
+
+bool BVH_SoA::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
+{
+	if (!bvh.Load( fileName, vertices, primCount )) { Fail( bvh.LastError() ); ConvertFrom( bvh ); return false; }
+	return ConvertFrom( bvh );
+}
+
+bool BVH_SoA::ConvertFrom( const BVH& source )
+{
+	lastError[0] = 0;
+	if (&source != &bvh) bvh = source;
+	c_trav = bvh.c_trav, c_int = bvh.c_int, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
+	triCount = bvh.triCount, idxCount = bvh.idxCount, rootCount = 0, usedNodes = 0;
+	// One node per interior node of the source: at most half its slots (pairs), plus the root.
+	const uint32_t needed = bvh.usedNodes / 2 + 1;
+	if (needed > allocatedNodes || !bvhNode)
+	{
+		Free( bvhNode );
+		allocatedNodes = 0;
+		bvhNode = (BVHNode*)Allocate( (size_t)needed * sizeof( BVHNode ) );
+		if (!bvhNode) { idxCount = 0; return false; }  // reported; every ray misses
+		allocatedNodes = needed;
+	}
+	memset( bvhNode, 0, sizeof( BVHNode ) );
+	usedNodes = 1;
+	Free( tris );
+	tris = nullptr;
+	if (!bvh.bvhNode || bvh.idxCount == 0) return true;  // empty: rays miss (bvh.idxCount == 0)
+	if (!bvh.customGetAABB && bvh.verts)
+	{
+		// The triangles in reference order: a leaf's triangles are contiguous, no index to follow.
+		tris = (bvhvec4*)Allocate( (size_t)bvh.idxCount * 3 * sizeof( bvhvec4 ) );
+		if (!tris) { usedNodes = 0, idxCount = 0; return false; }
+		const detail::TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
+		for (uint32_t i = 0; i < bvh.idxCount; i++)
+		{
+			const bvhvec4 *a, *b, *c;
+			fetch.Get( bvh.primIdx[i], a, b, c );
+			tris[i * 3] = *a, tris[i * 3 + 1] = *b, tris[i * 3 + 2] = *c;
+		}
+	}
+	if (bvh.bvhNode[0].isLeaf()) { rootCount = bvh.bvhNode[0].triCount; return true; }
+	// Depth first, so a subtree's nodes stay together as in the source.
+	struct Item { uint32_t from, to; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0;
+	stack[sp++] = { 0, 0 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		BVHNode& out = bvhNode[it.to];
+		for (uint32_t c = 0; c < 2; c++)
+		{
+			const BVH::BVHNode& ch = bvh.bvhNode[bvh.bvhNode[it.from].leftFirst + c];
+			out.xxxx[2 * c] = ch.aabbMin.x, out.xxxx[2 * c + 1] = ch.aabbMax.x;
+			out.yyyy[2 * c] = ch.aabbMin.y, out.yyyy[2 * c + 1] = ch.aabbMax.y;
+			out.zzzz[2 * c] = ch.aabbMin.z, out.zzzz[2 * c + 1] = ch.aabbMax.z;
+			if (ch.isLeaf()) { out.child[c] = ch.leftFirst, out.count[c] = ch.triCount; continue; }
+			if (usedNodes >= allocatedNodes || sp >= TINYBVH_MAX_DEPTH + 2)
+			{
+				Fail( "BVH_SoA::ConvertFrom: the source BVH is malformed (see BVH::Validate)" );
+				usedNodes = 0, idxCount = 0;
+				return false;
+			}
+			out.child[c] = usedNodes, out.count[c] = 0;
+			stack[sp++] = { bvh.bvhNode[it.from].leftFirst + c, usedNodes++ };
+		}
+	}
+	return true;
+}
+
+namespace detail {
+
+// A Ref is a node index or a leaf's primitive range (count > 0); the root box is the source's.
+struct SoATree
+{
+	const BVH_SoA::BVHNode* nodes;
+	const uint32_t* primIdx;
+	const BVH::BVHNode* root;
+	uint32_t rootCount;
+	struct Ref { uint32_t index, count; };
+	bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = { 0, rootCount }; return BoxEntry( *root, q, tmax ) != kMiss; }
+	bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = r.index, count = r.count; return count > 0; }
+	uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+	void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	{
+		const BVH_SoA::BVHNode& n = nodes[r.index];
+		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
+#if TINYBVH_SSE
+		const __m128 axis[3] = { _mm_load_ps( n.xxxx ), _mm_load_ps( n.yyyy ), _mm_load_ps( n.zzzz ) };
+		const int mask = BoxPairAxes( axis, q, tmax, d1, d2 );
+		d1 = ( mask & 1 ) ? d1 : kMiss, d2 = ( mask & 4 ) ? d2 : kMiss;
+#else
+		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
+		const float b2[8] = { n.xxxx[2], n.yyyy[2], n.zzzz[2], 0, n.xxxx[3], n.yyyy[3], n.zzzz[3], 0 };
+		d1 = BoxEntryT( b1, q, tmax ), d2 = BoxEntryT( b2, q, tmax );
+#endif
+	}
+};
+
+} // namespace detail
+
+int32_t BVH_SoA::Intersect( Ray& ray ) const
+{
+	if (usedNodes == 0) return 0;
+	const detail::SoATree tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
+	if (tris) return detail::ClosestHit( bvh, detail::RefOrderFetch{ tris }, tree, ray );
+	return detail::ClosestHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
+}
+
+bool BVH_SoA::IsOccluded( const Ray& ray ) const
+{
+	if (usedNodes == 0) return false;
+	const detail::SoATree tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
+	if (tris) return detail::AnyHit( bvh, detail::RefOrderFetch{ tris }, tree, ray );
+	return detail::AnyHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
+}
 
 // ==== [trav.double] ================================================================================
+// BVH_Double: its build (here, beside the traversal it serves; see the class for the method) and
+// traversal, which is TraverseTree / ClosestHit / AnyHit instantiated in double.
+
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+namespace detail {
+
+// The float build takes boxes through a plain callback, which has no user pointer: the boxes of the
+// build in progress are published here, under a lock held for the whole build (so concurrent
+// BVH_Double builds wait for each other; the build itself still runs on all its threads).
+inline std::mutex& DoubleBuildLock() { static std::mutex lock; return lock; }
+inline const bvhvec3*& DoubleBuildBoxes() { static const bvhvec3* boxes = nullptr; return boxes; }
+inline void DoubleBuildAABB( const unsigned i, bvhvec3& bmin, bvhvec3& bmax )
+{
+	const bvhvec3* b = DoubleBuildBoxes();
+	bmin = b[2 * (size_t)i], bmax = b[2 * (size_t)i + 1];
+}
+inline bool UsableDouble( const bvhdbl3& v )
+{
+	return v.x >= -1e300 && v.x <= 1e300 && v.y >= -1e300 && v.y <= 1e300 && v.z >= -1e300 && v.z <= 1e300;  // NaN fails
+}
+// d rounded to a float that is <= d (down) or >= d (up), clamped to +-1e37 (the builder's range).
+inline float RoundOut( double d, bool up )
+{
+	if (d > 1e37) return 1e37f;
+	if (d < -1e37) return -1e37f;
+	float f = (float)d;
+	if (up && (double)f < d) f = std::nextafter( f, 1e38f );
+	if (!up && (double)f > d) f = std::nextafter( f, -1e38f );
+	return f;
+}
+
+struct DoubleFetch
+{
+	const bvhdbl3* verts;
+	const uint32_t* primIdx;
+	void Get( uint32_t i, const double*& a, const double*& b, const double*& c ) const
+	{
+		const size_t p = (size_t)primIdx[i] * 3;
+		a = &verts[p].x, b = &verts[p + 1].x, c = &verts[p + 2].x;
+	}
+};
+typedef BinaryTree<BVH_Double::BVHNode, double, RayQueryT<double>> DoubleTree;
+
+} // namespace detail
+
+void BVH_Double::Release()
+{
+	Free( bvhNode ), Free( primIdx );
+	bvhNode = nullptr, primIdx = nullptr, usedNodes = idxCount = triCount = 0;
+}
+
+BVH_Double::~BVH_Double() { Release(); }
+
+bool BVH_Double::Build( const bvhdbl3* vertices, uint32_t primCount )
+{
+	verts = vertices, customGetAABB = nullptr;
+	return BuildFrom( vertices ? primCount : 0 );
+}
+
+#ifndef NO_CUSTOM_GEOMETRY
+bool BVH_Double::Build( void ( *getAABB )( const unsigned, bvhdbl3&, bvhdbl3& ), uint32_t primCount )
+{
+	verts = nullptr, customGetAABB = getAABB;
+	return BuildFrom( getAABB ? primCount : 0 );
+}
+#endif
+
+bool BVH_Double::BuildFrom( uint32_t primCount )
+{
+	Release();
+	lastError[0] = 0;
+	const bvhdbl3 empty( 1e300, 1e300, 1e300 ), inverted( -1e300, -1e300, -1e300 );
+	aabbMinEx = empty, aabbMaxEx = inverted;
+	if (primCount > 0x7fffffffu) { Fail( "BVH_Double::Build: more than 2^31 - 1 primitives" ); return false; }
+	triCount = primCount;
+	// Exact double boxes of the primitives; unusable ones get an inverted box.
+	bvhdbl3* box = (bvhdbl3*)Allocate( ( 2 * (size_t)primCount + 1 ) * sizeof( bvhdbl3 ) );
+	bvhvec3* fbox = (bvhvec3*)Allocate( ( 2 * (size_t)primCount + 1 ) * sizeof( bvhvec3 ) );
+	bvhNode = (BVHNode*)Allocate( sizeof( BVHNode ) );
+	if (!box || !fbox || !bvhNode) { Free( box ), Free( fbox ), Release(); return false; }
+	bvhdbl3 lo = empty, hi = inverted;
+	for (uint32_t i = 0; i < primCount; i++)
+	{
+		bvhdbl3 bmin, bmax;
+		bool ok;
+		if (customGetAABB)
+		{
+			customGetAABB( i, bmin, bmax );
+			ok = detail::UsableDouble( bmin ) && detail::UsableDouble( bmax ) && bmin.x <= bmax.x && bmin.y <= bmax.y && bmin.z <= bmax.z;
+		}
+		else
+		{
+			const bvhdbl3 &a = verts[i * 3], &b = verts[i * 3 + 1], &c = verts[i * 3 + 2];
+			ok = detail::UsableDouble( a ) && detail::UsableDouble( b ) && detail::UsableDouble( c );
+			bmin = bvhdbl3( std::min( std::min( a.x, b.x ), c.x ), std::min( std::min( a.y, b.y ), c.y ), std::min( std::min( a.z, b.z ), c.z ) );
+			bmax = bvhdbl3( std::max( std::max( a.x, b.x ), c.x ), std::max( std::max( a.y, b.y ), c.y ), std::max( std::max( a.z, b.z ), c.z ) );
+		}
+		if (!ok) { box[2 * i] = empty, box[2 * i + 1] = inverted; continue; }
+		box[2 * i] = bmin, box[2 * i + 1] = bmax;
+		lo = bvhdbl3( std::min( lo.x, bmin.x ), std::min( lo.y, bmin.y ), std::min( lo.z, bmin.z ) );
+		hi = bvhdbl3( std::max( hi.x, bmax.x ), std::max( hi.y, bmax.y ), std::max( hi.z, bmax.z ) );
+	}
+	// Float boxes relative to the centre, rounded outwards: the float build sees the scene at its own
+	// scale, wherever it is. A NaN box keeps an unusable primitive out of the tree.
+	const bool any = lo.x <= hi.x;
+	const bvhdbl3 centre( any ? ( lo.x + hi.x ) * 0.5 : 0, any ? ( lo.y + hi.y ) * 0.5 : 0, any ? ( lo.z + hi.z ) * 0.5 : 0 );
+	const float nan = std::numeric_limits<float>::quiet_NaN();
+	for (uint32_t i = 0; i < primCount; i++)
+	{
+		const bvhdbl3 &bmin = box[2 * i], &bmax = box[2 * i + 1];
+		if (!( bmin.x <= bmax.x )) { fbox[2 * i] = fbox[2 * i + 1] = bvhvec3( nan ); continue; }
+		fbox[2 * i] = bvhvec3( detail::RoundOut( bmin.x - centre.x, false ), detail::RoundOut( bmin.y - centre.y, false ),
+			detail::RoundOut( bmin.z - centre.z, false ) );
+		fbox[2 * i + 1] = bvhvec3( detail::RoundOut( bmax.x - centre.x, true ), detail::RoundOut( bmax.y - centre.y, true ),
+			detail::RoundOut( bmax.z - centre.z, true ) );
+	}
+	BVH topology( context );
+	topology.buildThreads = buildThreads, topology.c_trav = c_trav, topology.c_int = c_int;
+	{
+		std::lock_guard<std::mutex> guard( detail::DoubleBuildLock() );
+		detail::DoubleBuildBoxes() = fbox;
+		topology.Build( detail::DoubleBuildAABB, primCount );
+		detail::DoubleBuildBoxes() = nullptr;
+	}
+	topology.customGetAABB = nullptr;  // the callback's boxes are gone; the copy below needs none
+	Free( fbox );
+	if (topology.LastError()[0]) { Fail( topology.LastError() ); Free( box ); Release(); return false; }
+	// Copy the topology; then every box bottom-up in double (children always follow their parent).
+	const uint32_t nodes = topology.usedNodes > 0 ? topology.usedNodes : 1;
+	Free( bvhNode );
+	bvhNode = (BVHNode*)Allocate( (size_t)nodes * sizeof( BVHNode ) );
+	primIdx = (uint32_t*)Allocate( ( (size_t)topology.idxCount + 1 ) * sizeof( uint32_t ) );
+	if (!bvhNode || !primIdx) { Free( box ); Release(); return false; }
+	memcpy( primIdx, topology.primIdx, (size_t)topology.idxCount * sizeof( uint32_t ) );
+	for (uint32_t i = nodes; i-- > 0;)
+	{
+		const BVH::BVHNode& src = topology.bvhNode[i];
+		BVHNode& n = bvhNode[i];
+		n.leftFirst = src.leftFirst, n.triCount = src.triCount;
+		n.aabbMin = empty, n.aabbMax = inverted;
+		if (i == 1 || topology.idxCount == 0) { n.leftFirst = n.triCount = 0; continue; }  // unused slot / empty tree
+		auto grow = [&n]( const bvhdbl3& a, const bvhdbl3& b ) {
+			n.aabbMin = bvhdbl3( std::min( n.aabbMin.x, a.x ), std::min( n.aabbMin.y, a.y ), std::min( n.aabbMin.z, a.z ) );
+			n.aabbMax = bvhdbl3( std::max( n.aabbMax.x, b.x ), std::max( n.aabbMax.y, b.y ), std::max( n.aabbMax.z, b.z ) );
+		};
+		if (src.isLeaf()) for (uint32_t j = 0; j < src.triCount; j++) grow( box[2 * (size_t)primIdx[src.leftFirst + j]], box[2 * (size_t)primIdx[src.leftFirst + j] + 1] );
+		else for (uint32_t c = 0; c < 2; c++) grow( bvhNode[src.leftFirst + c].aabbMin, bvhNode[src.leftFirst + c].aabbMax );
+	}
+	Free( box );
+	usedNodes = nodes, idxCount = topology.idxCount;
+	if (idxCount > 0) aabbMinEx = bvhNode[0].aabbMin, aabbMaxEx = bvhNode[0].aabbMax;
+	return true;
+}
+
+int32_t BVH_Double::Intersect( RayEx& ray ) const
+{
+	return detail::ClosestHit( *this, detail::DoubleFetch{ verts, primIdx }, detail::DoubleTree{ bvhNode, primIdx }, ray );
+}
+
+bool BVH_Double::IsOccluded( const RayEx& ray ) const
+{
+	return detail::AnyHit( *this, detail::DoubleFetch{ verts, primIdx }, detail::DoubleTree{ bvhNode, primIdx }, ray );
+}
+
+bool BVH_Double::Validate( std::string* reason ) const
+{
+	auto fail = [&]( const char* text ) { if (reason) *reason = text; return false; };
+	if (idxCount == 0) return true;
+	if (!bvhNode || !primIdx || idxCount > triCount) return fail( "no nodes or indices, or more references than primitives" );
+	uint8_t* seen = (uint8_t*)context.malloc( (size_t)triCount + 1, context.userdata );
+	if (!seen) return fail( "out of memory while validating" );
+	memset( seen, 0, (size_t)triCount + 1 );
+	struct Release { const BVHContext& c; uint8_t* p; ~Release() { c.free( p, c.userdata ); } } release{ context, seen };
+	struct Item { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0, refs = 0;
+	stack[sp++] = { 0, 0 };
+	auto inside = []( const bvhdbl3& lo, const bvhdbl3& hi, const BVHNode& n ) {
+		return lo.x >= n.aabbMin.x && lo.y >= n.aabbMin.y && lo.z >= n.aabbMin.z && hi.x <= n.aabbMax.x && hi.y <= n.aabbMax.y && hi.z <= n.aabbMax.z;
+	};
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		if (it.node >= usedNodes) return fail( "child index out of range" );
+		const BVHNode& n = bvhNode[it.node];
+		if (n.isLeaf())
+		{
+			if (n.leftFirst + n.triCount > idxCount) return fail( "leaf indexes past idxCount" );
+			for (uint64_t j = 0; j < n.triCount; j++)
+			{
+				const uint32_t p = primIdx[n.leftFirst + j];
+				if (p >= triCount || seen[p]++) return fail( "primitive out of range or referenced twice" );
+				refs++;
+				bvhdbl3 lo, hi;
+				if (customGetAABB) customGetAABB( p, lo, hi );
+				else
+				{
+					const bvhdbl3 &a = verts[p * 3], &b = verts[p * 3 + 1], &c = verts[p * 3 + 2];
+					lo = bvhdbl3( std::min( std::min( a.x, b.x ), c.x ), std::min( std::min( a.y, b.y ), c.y ), std::min( std::min( a.z, b.z ), c.z ) );
+					hi = bvhdbl3( std::max( std::max( a.x, b.x ), c.x ), std::max( std::max( a.y, b.y ), c.y ), std::max( std::max( a.z, b.z ), c.z ) );
+				}
+				if (!inside( lo, hi, n )) return fail( "leaf does not contain its primitive" );
+			}
+			continue;
+		}
+		if (it.depth >= TINYBVH_MAX_DEPTH || n.leftFirst < 2 || n.leftFirst + 1 >= usedNodes) return fail( "too deep, or children out of range" );
+		for (uint32_t c = 0; c < 2; c++)
+		{
+			const BVHNode& ch = bvhNode[n.leftFirst + c];
+			if (!inside( ch.aabbMin, ch.aabbMax, n )) return fail( "child sticks out of its parent" );
+			stack[sp++] = { (uint32_t)n.leftFirst + c, it.depth + 1 };
+		}
+	}
+	return refs == idxCount ? true : fail( "reference count differs from idxCount" );
+}
+#endif
 
 // ==== [trav.wide] ==================================================================================
 
+namespace detail {
+
+// MBVH: the reference wide traversal. Hit children are insertion-sorted onto the distance stack,
+// farthest deepest, so the nearest is taken next; the BVH's box and triangle tests, so the hits are
+// those of BVH::Intersect. An MBVHNode starts with the layout of a BVHNode (checked below).
+template <bool ANY_HIT, int M, class PrimTest>
+inline int32_t TraverseMBVH( const MBVH<M>& tree, const RayQuery& q, float& tmax, PrimTest&& test, bool& found )
+{
+	typedef typename MBVH<M>::MBVHNode Node;
+	static_assert( offsetof( Node, aabbMin ) == offsetof( BVH::BVHNode, aabbMin ) && offsetof( Node, aabbMax ) == offsetof( BVH::BVHNode, aabbMax ), "MBVHNode must start like BVHNode" );
+	auto entry = [&]( const Node& n ) { return BoxEntry( reinterpret_cast<const BVH::BVHNode&>( n ), q, tmax ); };
+	const Node* nodes = tree.mbvhNode;
+	found = false;
+	if (entry( nodes[0] ) == kMiss) return 1;
+	struct Entry { uint32_t node; float dist; } stack[TINYBVH_MAX_DEPTH * M + 1];
+	uint32_t sp = 0, node = 0;
+	int32_t steps = 0;
+	while (true)
+	{
+		steps++;
+		const Node& n = nodes[node];
+		if (n.isLeaf())  // leaf
+		{
+			for (uint32_t i = 0; i < n.triCount; i++) if (test( tree.bvh.primIdx[n.firstTri + i], tmax ))
+			{
+				found = true;
+				if (ANY_HIT) return steps;
+			}
+			if (!Pop( stack, sp, node, tmax )) break;
+			continue;
+		}
+		const uint32_t base = sp;  // descend: sort the hit children onto the stack
+		for (uint32_t i = 0; i < n.childCount; i++)
+		{
+			const float d = entry( nodes[n.child[i]] );
+			if (d == kMiss) continue;
+			uint32_t j = sp++;
+			while (j > base && stack[j - 1].dist < d) stack[j] = stack[j - 1], j--;
+			stack[j] = { n.child[i], d };
+		}
+		if (!Pop( stack, sp, node, tmax )) break;
+	}
+	return steps;
+}
+
+// The triangle queries of every layout that keeps a BVH with vertices: closest hit into ray.hit,
+// any hit. traverse( q, tmax, test, found ) runs the layout's loop with the primitive test given.
+template <class Traverse> inline int32_t IntersectTriangles( const BVH& bvh, Ray& ray, Traverse&& traverse )
+{
+	RayQuery q;
+	// Custom geometry (no vertices) is not traced by these layouts: every ray misses.
+	if (!bvh.bvhNode || bvh.idxCount == 0 || !bvh.verts || !SetupQuery( ray, q )) return 0;
+	const TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
+	uint32_t bestPrim = 0;
+	float tmax = ray.hit.t, bu = 0, bv = 0;
+	bool found;
+	const int32_t steps = traverse( q, tmax, [&]( uint32_t prim, float& t ) {
+		const bvhvec4 *a, *b, *c;
+		fetch.Get( prim, a, b, c );
+		float u, v;
+		if (!IntersectTriangle( *a, *b, *c, q, t, u, v )) return false;
+		bestPrim = prim, bu = u, bv = v;
+		return true;
+	}, found );
+	if (found) StoreHit( ray, bestPrim, tmax, bu, bv );
+	return steps;
+}
+
+template <class Traverse> inline bool OccludedTriangles( const BVH& bvh, const Ray& ray, Traverse&& traverse )
+{
+	RayQuery q;
+	if (!bvh.bvhNode || bvh.idxCount == 0 || !bvh.verts || !SetupQuery( ray, q )) return false;
+	const TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
+	float tmax = ray.hit.t;
+	bool found;
+	traverse( q, tmax, [&]( uint32_t prim, float& t ) {
+		const bvhvec4 *a, *b, *c;
+		fetch.Get( prim, a, b, c );
+		float tt = t, u, v;
+		return IntersectTriangle( *a, *b, *c, q, tt, u, v );
+	}, found );
+	return found;
+}
+
+} // namespace detail
+
+template <int M> int32_t MBVH<M>::Intersect( Ray& ray ) const
+{
+	if (!mbvhNode || usedNodes == 0) return 0;
+	return detail::IntersectTriangles( bvh, ray, [&]( const detail::RayQuery& q, float& tmax, auto&& test, bool& found ) {
+		return detail::TraverseMBVH<false>( *this, q, tmax, test, found );
+	} );
+}
+
+template <int M> bool MBVH<M>::IsOccluded( const Ray& ray ) const
+{
+	if (!mbvhNode || usedNodes == 0) return false;
+	return detail::OccludedTriangles( bvh, ray, [&]( const detail::RayQuery& q, float& tmax, auto&& test, bool& found ) {
+		return detail::TraverseMBVH<true>( *this, q, tmax, test, found );
+	} );
+}
+
+template class MBVH<4>;
+template class MBVH<8>;
+
+namespace detail {
+
+// W floats for the wide layouts: SSE for 4, AVX for 8 where compiled in; plain C++ otherwise, with
+// the same NaN behaviour (Max/Min return b when a comparison with a fails, as _mm_max_ps does).
+// Mask functions return one bit per lane.
+template <int W> struct WideOps
+{
+	struct V { float v[W]; };
+	static V Load( const float* p ) { V r; for (int i = 0; i < W; i++) r.v[i] = p[i]; return r; }
+	static V Set( float a ) { V r; for (int i = 0; i < W; i++) r.v[i] = a; return r; }
+	static void Store( float* p, V a ) { for (int i = 0; i < W; i++) p[i] = a.v[i]; }
+#define TINYBVH_WIDE_OP( name, expr ) \
+	static V name( V a, V b ) { V r; for (int i = 0; i < W; i++) { const float x = a.v[i], y = b.v[i]; r.v[i] = expr; } return r; }
+	TINYBVH_WIDE_OP( Add, x + y ) TINYBVH_WIDE_OP( Sub, x - y ) TINYBVH_WIDE_OP( Mul, x * y ) TINYBVH_WIDE_OP( Div, x / y )
+	TINYBVH_WIDE_OP( Max, x > y ? x : y ) TINYBVH_WIDE_OP( Min, x < y ? x : y )
+	TINYBVH_WIDE_OP( SignOf, std::signbit( y ) ? -x : x )  // a, negated where b has its sign bit set
+#undef TINYBVH_WIDE_OP
+	static const bool fused = false;  // no MulSub (a * b - c in one rounding) here
+	static V MulSub( V a, V b, V c ) { return Sub( Mul( a, b ), c ); }
+#define TINYBVH_WIDE_CMP( name, expr ) \
+	static uint32_t name( V a, V b ) { uint32_t m = 0; for (int i = 0; i < W; i++) { const float x = a.v[i], y = b.v[i]; m |= ( expr ) ? 1u << i : 0; } return m; }
+	TINYBVH_WIDE_CMP( LessEq, x <= y ) TINYBVH_WIDE_CMP( Less, x < y ) TINYBVH_WIDE_CMP( NotEq, x != y )
+#undef TINYBVH_WIDE_CMP
+};
+#if TINYBVH_SSE
+template <> struct WideOps<4>
+{
+	typedef __m128 V;
+	static V Load( const float* p ) { return _mm_load_ps( p ); }
+	static V Set( float a ) { return _mm_set1_ps( a ); }
+	static void Store( float* p, V a ) { _mm_storeu_ps( p, a ); }
+	static V Add( V a, V b ) { return _mm_add_ps( a, b ); }
+	static V Sub( V a, V b ) { return _mm_sub_ps( a, b ); }
+	static V Mul( V a, V b ) { return _mm_mul_ps( a, b ); }
+	static V Div( V a, V b ) { return _mm_div_ps( a, b ); }
+	static V Max( V a, V b ) { return _mm_max_ps( a, b ); }
+	static V Min( V a, V b ) { return _mm_min_ps( a, b ); }
+	static V SignOf( V a, V b ) { return _mm_xor_ps( a, _mm_and_ps( b, _mm_set1_ps( -0.0f ) ) ); }
+#ifdef __FMA__
+	static const bool fused = true;
+	static V MulSub( V a, V b, V c ) { return _mm_fmsub_ps( a, b, c ); }
+#else
+	static const bool fused = false;
+	static V MulSub( V a, V b, V c ) { return _mm_sub_ps( _mm_mul_ps( a, b ), c ); }
+#endif
+	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmple_ps( a, b ) ); }
+	static uint32_t Less( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmplt_ps( a, b ) ); }
+	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmpneq_ps( a, b ) ); }
+};
+#endif
+#if TINYBVH_SSE && defined( __AVX__ )
+template <> struct WideOps<8>
+{
+	typedef __m256 V;
+	static V Load( const float* p ) { return _mm256_load_ps( p ); }
+	static V Set( float a ) { return _mm256_set1_ps( a ); }
+	static void Store( float* p, V a ) { _mm256_storeu_ps( p, a ); }
+	static V Add( V a, V b ) { return _mm256_add_ps( a, b ); }
+	static V Sub( V a, V b ) { return _mm256_sub_ps( a, b ); }
+	static V Mul( V a, V b ) { return _mm256_mul_ps( a, b ); }
+	static V Div( V a, V b ) { return _mm256_div_ps( a, b ); }
+	static V Max( V a, V b ) { return _mm256_max_ps( a, b ); }
+	static V Min( V a, V b ) { return _mm256_min_ps( a, b ); }
+	static V SignOf( V a, V b ) { return _mm256_xor_ps( a, _mm256_and_ps( b, _mm256_set1_ps( -0.0f ) ) ); }
+#ifdef __FMA__
+	static const bool fused = true;
+	static V MulSub( V a, V b, V c ) { return _mm256_fmsub_ps( a, b, c ); }
+#else
+	static const bool fused = false;
+	static V MulSub( V a, V b, V c ) { return _mm256_sub_ps( _mm256_mul_ps( a, b ), c ); }
+#endif
+	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LE_OQ ) ); }
+	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LT_OQ ) ); }
+	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_NEQ_UQ ) ); }
+};
+#endif
+
+inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
+{
+#if defined( _MSC_VER )
+	unsigned long i;
+	_BitScanForward( &i, m );
+	return (uint32_t)i;
+#else
+	return (uint32_t)__builtin_ctz( m );
+#endif
+}
+
+// Per-ray constants of the wide traversal: origin and reciprocal direction per axis, broadcast to W
+// lanes for the boxes and to 4 lanes (with D) for the triangle blocks; the near row of each axis.
+template <int W> struct WideQuery
+{
+	typename WideOps<W>::V o[3], rNear[3], rFar[3];
+	typename WideOps<W>::V oNear[3], oFar[3];  // FMA form: o * r rounded up (near) / down (far)
+	typename WideOps<4>::V o4[3], d4[3];
+	uint32_t nearRow[3];
+	bool fma;                                  // the FMA form is safe for this ray (o * r finite)
+};
+
+template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
+{
+	// Rays that must miss (as SetupQuery decides, without its triangle-test setup): a NaN or inf in
+	// O or D (x - x is 0 only for finite x), or a zero direction.
+	const float finite = ( ray.O.x - ray.O.x ) + ( ray.O.y - ray.O.y ) + ( ray.O.z - ray.O.z ) +
+		( ray.D.x - ray.D.x ) + ( ray.D.y - ray.D.y ) + ( ray.D.z - ray.D.z );
+	if (!( finite == 0 ) || ( ray.D.x == 0 && ray.D.y == 0 && ray.D.z == 0 )) return false;
+	w.fma = true;
+	for (int a = 0; a < 3; a++)
+	{
+		// Reciprocals clamped to +-1e30: (plane - origin) * r is then never NaN (no 0 * inf), so the
+		// slab distances can be combined in any order; for a zero direction component the sign of
+		// the product still says on which side of the plane the origin is. The far reciprocal is
+		// widened by 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal"), as BoxEntry widens the exit.
+		const float r = std::fabs( ray.rD[a] ) < 1e30f ? ray.rD[a] : std::copysign( 1e30f, ray.rD[a] );
+		w.o[a] = WideOps<W>::Set( ray.O[a] ), w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( r * 1.0000004f );
+		w.o4[a] = WideOps<4>::Set( ray.O[a] ), w.d4[a] = WideOps<4>::Set( ray.D[a] );
+		w.nearRow[a] = 2 * a + ( std::signbit( ray.rD[a] ) ? 1 : 0 );  // -0.0 counts as negative
+		// FMA form, t = plane * r - o * r: one rounding instead of two, and a shorter dependency
+		// chain. o * r is rounded outwards by one ulp (up for entries, down for exits), so the
+		// fused result never lies inside the exact one: boxes are only ever widened. With a zero
+		// direction component and the origin on a plane, entry and exit are then -ulp and +ulp.
+		const float on = ray.O[a] * r, of = ray.O[a] * ( r * 1.0000004f );
+		w.oNear[a] = WideOps<W>::Set( std::nextafter( on, kMiss ) ), w.oFar[a] = WideOps<W>::Set( std::nextafter( of, -kMiss ) );
+		if (!( std::fabs( on ) < 1e38f && std::fabs( of ) < 1e38f )) w.fma = false;
+	}
+	return true;
+}
+
+// The W slab tests of a node (Kay and Kajiya; near/far rows by the signs of D): entry distances into
+// dist, one bit per child entered before its exit and before tmax. Empty slots (min 1e30, max -1e30)
+// get entry +inf, exit -inf. The min/max are taken as trees, two instructions deep.
+template <int W, bool FMA> inline uint32_t WideBoxes( const typename WideCPU<W>::Node& n, const WideQuery<W>& w, float tmax, float* dist )
+{
+	typedef WideOps<W> O;
+	typedef typename O::V V;
+	const uint32_t nx = w.nearRow[0], ny = w.nearRow[1], nz = w.nearRow[2];
+	auto slab = [&]( uint32_t row, int a, bool nearSide ) {
+		const V b = O::Load( n.bounds[row] );
+		if (FMA) return O::MulSub( b, nearSide ? w.rNear[a] : w.rFar[a], nearSide ? w.oNear[a] : w.oFar[a] );
+		return O::Mul( O::Sub( b, w.o[a] ), nearSide ? w.rNear[a] : w.rFar[a] );
+	};
+	const V txn = slab( nx, 0, true ), tyn = slab( ny, 1, true ), tzn = slab( nz, 2, true );
+	const V txf = slab( nx ^ 1, 0, false ), tyf = slab( ny ^ 1, 1, false ), tzf = slab( nz ^ 1, 2, false );
+	const V tn = O::Max( O::Max( txn, tyn ), O::Max( tzn, O::Set( 0 ) ) );
+	const V tf = O::Min( O::Min( txf, tyf ), O::Min( tzf, O::Set( tmax ) ) );
+	O::Store( dist, tn );
+	return O::LessEq( tn, tf );
+}
+
+// Moeller-Trumbore ("Fast, minimum storage ray/triangle intersection", 1997) on the 4 triangles of
+// a block: bit i set where lane i is hit at 0 < t < tmax; t, u, v per lane. The tests run on the
+// undivided values, with the sign of the determinant folded in, so the division is paid only when
+// a lane is hit.
+inline uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
+	float* t, float* u, float* v )
+{
+	typedef WideOps<4> O;
+	typedef O::V V;
+	const V e1x = O::Load( b.e1[0] ), e1y = O::Load( b.e1[1] ), e1z = O::Load( b.e1[2] );
+	const V e2x = O::Load( b.e2[0] ), e2y = O::Load( b.e2[1] ), e2z = O::Load( b.e2[2] );
+	const V px = O::Sub( O::Mul( d4[1], e2z ), O::Mul( d4[2], e2y ) );
+	const V py = O::Sub( O::Mul( d4[2], e2x ), O::Mul( d4[0], e2z ) );
+	const V pz = O::Sub( O::Mul( d4[0], e2y ), O::Mul( d4[1], e2x ) );
+	const V det = O::Add( O::Add( O::Mul( e1x, px ), O::Mul( e1y, py ) ), O::Mul( e1z, pz ) );
+	const V tx = O::Sub( o4[0], O::Load( b.v0[0] ) ), ty = O::Sub( o4[1], O::Load( b.v0[1] ) ), tz = O::Sub( o4[2], O::Load( b.v0[2] ) );
+	const V qx = O::Sub( O::Mul( ty, e1z ), O::Mul( tz, e1y ) );
+	const V qy = O::Sub( O::Mul( tz, e1x ), O::Mul( tx, e1z ) );
+	const V qz = O::Sub( O::Mul( tx, e1y ), O::Mul( ty, e1x ) );
+	const V uu = O::SignOf( O::Add( O::Add( O::Mul( tx, px ), O::Mul( ty, py ) ), O::Mul( tz, pz ) ), det );
+	const V vv = O::SignOf( O::Add( O::Add( O::Mul( d4[0], qx ), O::Mul( d4[1], qy ) ), O::Mul( d4[2], qz ) ), det );
+	const V tt = O::SignOf( O::Add( O::Add( O::Mul( e2x, qx ), O::Mul( e2y, qy ) ), O::Mul( e2z, qz ) ), det );
+	const V zero = O::Set( 0 ), adet = O::SignOf( det, det );  // |det|
+	uint32_t mask = O::Less( zero, adet ) & O::LessEq( zero, uu ) & O::LessEq( zero, vv ) &
+		O::LessEq( O::Add( uu, vv ), adet ) & O::Less( zero, tt ) & O::Less( tt, O::Mul( O::Set( tmax ), adet ) );
+	if (!mask) return 0;
+	const V inv = O::Div( O::Set( 1 ), adet ), ht = O::Mul( tt, inv );
+	mask &= O::Less( ht, O::Set( tmax ) );  // after rounding, too
+	O::Store( t, ht ), O::Store( u, O::Mul( uu, inv ) ), O::Store( v, O::Mul( vv, inv ) );
+	return mask;
+}
+
+// The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
+// blocks and returns true on a hit closer than tmax, which it lowers. FMA: the slab test's FMA form.
+template <bool ANY_HIT, bool FMA, int W, class LeafTest>
+inline int32_t TraverseWideLoop( const WideCPU<W>& tree, const WideQuery<W>& query, float& tmax, LeafTest&& leaf, bool& found )
+{
+	typedef WideCPU<W> T;
+	const WideQuery<W> w = query;  // a local copy: the stack stores cannot alias it, so it stays in registers
+	struct Entry { uint32_t node; float dist; } stack[TINYBVH_MAX_DEPTH * W + 1];
+	uint32_t sp = 0, node = 0;
+	int32_t steps = 0;
+	found = false;
+	TINYBVH_ALIGNED( 64 ) float dist[W];
+	while (true)
+	{
+		steps++;
+		if (node & T::LEAF_BIT)  // leaf
+		{
+			if (leaf( node & ~T::LEAF_BIT, tmax ))
+			{
+				found = true;
+				if (ANY_HIT) return steps;
+			}
+			if (!Pop( stack, sp, node, tmax )) break;
+			continue;
+		}
+		const typename T::Node& n = tree.node[node];  // descend
+		uint32_t mask = WideBoxes<W, FMA>( n, w, tmax, dist );
+		if (mask == 0)
+		{
+			if (!Pop( stack, sp, node, tmax )) break;
+			continue;
+		}
+		const uint32_t c0 = LowestBit( mask );
+		mask &= mask - 1;
+		if (mask == 0) { node = n.child[c0]; continue; }  // one child: no stack
+		const uint32_t c1 = LowestBit( mask );
+		mask &= mask - 1;
+		if (mask == 0)  // two (the common case): the nearer next, the other pushed
+		{
+			const bool swap = dist[c1] < dist[c0];
+			const uint32_t nearC = swap ? c1 : c0, farC = swap ? c0 : c1;
+			stack[sp++] = { n.child[farC], dist[farC] };
+			node = n.child[nearC];
+			continue;
+		}
+		mask |= ( 1u << c0 ) | ( 1u << c1 );
+		const uint32_t base = sp;  // more: sort them onto the stack, farthest deepest, take the nearest
+		do
+		{
+			const uint32_t i = LowestBit( mask );
+			mask &= mask - 1;
+			const float d = dist[i];
+			uint32_t j = sp++;
+			while (j > base && stack[j - 1].dist < d) stack[j] = stack[j - 1], j--;
+			stack[j] = { n.child[i], d };
+		} while (mask);
+		node = stack[--sp].node;
+	}
+	return steps;
+}
+
+template <bool ANY_HIT, int W, class LeafTest>
+inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, float& tmax, LeafTest&& leaf, bool& found )
+{
+	if (WideOps<W>::fused && w.fma) return TraverseWideLoop<ANY_HIT, true>( tree, w, tmax, leaf, found );
+	return TraverseWideLoop<ANY_HIT, false>( tree, w, tmax, leaf, found );
+}
+
+} // namespace detail
+
+template <int W> int32_t detail::WideCPU<W>::Intersect( Ray& ray ) const
+{
+	WideQuery<W> w;
+	if (!node || idxCount == 0 || !SetupWideQuery( ray, w )) return 0;
+	float tmax = ray.hit.t, bu = 0, bv = 0;
+	uint32_t bestPrim = 0;
+	bool found;
+	const int32_t steps = TraverseWide<false>( *this, w, tmax, [&]( uint32_t first, float& t ) {
+		bool hit = false;
+		const LeafBlock* b = block + first;
+		do
+		{
+			float tt[4], uu[4], vv[4];
+			uint32_t mask = IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv );
+			while (mask)
+			{
+				const uint32_t i = LowestBit( mask );
+				mask &= mask - 1;
+				if (tt[i] < t) t = tt[i], bu = uu[i], bv = vv[i], bestPrim = b->prim[i] & ~CONTINUE_BIT, hit = true;
+			}
+		} while (b++->prim[0] & CONTINUE_BIT);
+		return hit;
+	}, found );
+	if (found) StoreHit( ray, bestPrim, tmax, bu, bv );
+	return steps;
+}
+
+template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
+{
+	WideQuery<W> w;
+	if (!node || idxCount == 0 || !SetupWideQuery( ray, w )) return false;
+	float tmax = ray.hit.t;
+	bool found;
+	TraverseWide<true>( *this, w, tmax, [&]( uint32_t first, float& t ) {
+		float tt[4], uu[4], vv[4];
+		const LeafBlock* b = block + first;
+		do if (IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv )) return true;
+		while (b++->prim[0] & CONTINUE_BIT);
+		return false;
+	}, found );
+	return found;
+}
+
+template class detail::WideCPU<4>;
+template class detail::WideCPU<8>;
+
 // ==== [trav.gpu] ===================================================================================
+// The traversals of the three GPU layouts, written once in the common subset of C++ and OpenCL C:
+// kernels/tinybvh_cl.h prepends the "[gpu.shared.trav]" block to the kernels, and the CPU
+// Intersect / IsOccluded below call the very same functions, so the CPU reference cannot drift from
+// the kernels. Closest hit and any hit are one body each (anyHit is a constant after inlining).
+// Robustness as in [trav.common]: rays with a NaN/inf component or a zero direction miss; IEEE
+// reciprocals (+-inf for +-0) and NaN-dropping fmin/fmax make zero direction components safe; exits
+// are widened by 2 gamma(3); the triangle test is Woop et al.'s watertight test in float, its edge
+// functions exactly antisymmetric (no FMA contraction: the kernels compile with FP_CONTRACT OFF;
+// here the products are exact in double), so no ray slips through a shared edge.
+
+namespace detail {
+
+// C++ versions of the helpers the shared block uses (the OpenCL ones: kernels/tinybvh_prelude.cl).
+#define TINYBVH_GPU_GLOBAL
+inline float tbvh_fmin( const float a, const float b ) { return std::fmin( a, b ); }  // drops a NaN operand
+inline float tbvh_fmax( const float a, const float b ) { return std::fmax( a, b ); }
+inline float tbvh_fabs( const float a ) { return std::fabs( a ); }
+inline int tbvh_isfinite( const float a ) { return std::isfinite( a ) ? 1 : 0; }
+inline uint32_t tbvh_as_uint( const float f ) { uint32_t u; memcpy( &u, &f, 4 ); return u; }
+inline float tbvh_as_float( const uint32_t u ) { float f; memcpy( &f, &u, 4 ); return f; }
+inline uint32_t tbvh_popc( uint32_t x ) { uint32_t n = 0; for (; x; x &= x - 1) n++; return n; }
+inline uint32_t tbvh_msb( uint32_t x ) { uint32_t n = 0; while (x >>= 1) n++; return n; }  // x != 0
+inline float tbvh_edge( const float a, const float b, const float c, const float d ) { return (float)( (double)a * b - (double)c * d ); }
+
+// [gpu.shared.trav] begin
+/// Per-ray constants: origin, IEEE reciprocal direction, which slab plane is near, the watertight
+/// shear (kx, ky, kz, sx, sy, sz) and, for CWBVH, 7 - the octant of the direction.
+typedef struct GPUQuery
+{
+	float o[3], rd[3], sx, sy, sz;
+	uint32_t neg[3], kx, ky, kz, octinv;
+} GPUQuery;
+
+/// 0 for rays that must miss (NaN/inf component, zero direction).
+static inline int tinybvh_gpu_setup( const float ox, const float oy, const float oz, const float dx, const float dy,
+	const float dz, GPUQuery* q )
+{
+	if (!( tbvh_isfinite( ox ) && tbvh_isfinite( oy ) && tbvh_isfinite( oz ) && tbvh_isfinite( dx ) && tbvh_isfinite( dy ) &&
+		tbvh_isfinite( dz ) ) || ( dx == 0 && dy == 0 && dz == 0 )) return 0;
+	const float d[3] = { dx, dy, dz };
+	q->o[0] = ox, q->o[1] = oy, q->o[2] = oz;
+	for (uint32_t a = 0; a < 3; a++) q->rd[a] = 1.0f / d[a], q->neg[a] = tbvh_as_uint( d[a] ) >> 31;
+	const float ax = tbvh_fabs( dx ), ay = tbvh_fabs( dy ), az = tbvh_fabs( dz );
+	q->kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
+	q->kx = q->kz == 2 ? 0 : q->kz + 1, q->ky = q->kx == 2 ? 0 : q->kx + 1;
+	if (d[q->kz] < 0) { const uint32_t k = q->kx; q->kx = q->ky, q->ky = k; }  // keep the winding
+	q->sz = 1.0f / d[q->kz], q->sx = d[q->kx] * q->sz, q->sy = d[q->ky] * q->sz;
+	q->octinv = 7 - ( ( q->neg[0] << 2 ) | ( q->neg[1] << 1 ) | q->neg[2] );
+	return 1;
+}
+
+/// Entry distance of the box, or INFINITY when the ray misses it or enters at or beyond tmax.
+static inline float tinybvh_gpu_box( const float lx, const float ly, const float lz, const float hx, const float hy,
+	const float hz, const GPUQuery* q, const float tmax )
+{
+	const float txn = ( ( q->neg[0] ? hx : lx ) - q->o[0] ) * q->rd[0], txf = ( ( q->neg[0] ? lx : hx ) - q->o[0] ) * q->rd[0];
+	const float tyn = ( ( q->neg[1] ? hy : ly ) - q->o[1] ) * q->rd[1], tyf = ( ( q->neg[1] ? ly : hy ) - q->o[1] ) * q->rd[1];
+	const float tzn = ( ( q->neg[2] ? hz : lz ) - q->o[2] ) * q->rd[2], tzf = ( ( q->neg[2] ? lz : hz ) - q->o[2] ) * q->rd[2];
+	const float tnear = tbvh_fmax( tbvh_fmax( tbvh_fmax( txn, tyn ), tzn ), 0.0f );
+	const float tfar = tbvh_fmin( tbvh_fmin( tbvh_fmin( txf, tyf ), tzf ), INFINITY ) * 1.0000004f;
+	return ( tnear <= tfar && tnear < tmax ) ? tnear : INFINITY;
+}
+
+/// Watertight ray/triangle test (Woop, Benthin, Wald 2013); on a hit at 0 < t < hit->t, writes hit.
+static inline int tinybvh_gpu_triangle( TINYBVH_GPU_GLOBAL const GPUTriangle* tri, const GPUQuery* q, GPUHit* hit )
+{
+	TINYBVH_GPU_GLOBAL const float* p0 = &tri->v0x;
+	TINYBVH_GPU_GLOBAL const float* p1 = &tri->v1x;
+	TINYBVH_GPU_GLOBAL const float* p2 = &tri->v2x;
+	const float okx = q->o[q->kx], oky = q->o[q->ky], okz = q->o[q->kz];
+	const float az = p0[q->kz] - okz, bz = p1[q->kz] - okz, cz = p2[q->kz] - okz;
+	const float ax = p0[q->kx] - okx - q->sx * az, ay = p0[q->ky] - oky - q->sy * az;
+	const float bx = p1[q->kx] - okx - q->sx * bz, by = p1[q->ky] - oky - q->sy * bz;
+	const float cx = p2[q->kx] - okx - q->sx * cz, cy = p2[q->ky] - oky - q->sy * cz;
+	const float U = tbvh_edge( cx, by, cy, bx ), V = tbvh_edge( ax, cy, ay, cx ), W = tbvh_edge( bx, ay, by, ax );
+	if (( U < 0 || V < 0 || W < 0 ) && ( U > 0 || V > 0 || W > 0 )) return 0;  // outside an edge
+	const float det = U + V + W;
+	if (det == 0) return 0;  // degenerate, or the ray lies in the triangle's plane
+	const float t = ( U * az + V * bz + W * cz ) * q->sz / det;
+	if (!( t > 0 && t < hit->t )) return 0;
+	hit->t = t, hit->u = V / det, hit->v = W / det, hit->prim = tri->prim;
+	return 1;
+}
+
+/// Triangles from tri on, at most count, up to and including the first with last != 0.
+static inline int tinybvh_gpu_leaf( TINYBVH_GPU_GLOBAL const GPUTriangle* tri, const uint32_t count, const GPUQuery* q,
+	const int anyHit, GPUHit* hit )
+{
+	int found = 0;
+	for (uint32_t i = 0; i < count; i++)
+	{
+		if (tinybvh_gpu_triangle( tri + i, q, hit )) { found = 1; if (anyHit) return 1; }
+		if (tri[i].last) break;
+	}
+	return found;
+}
+
+/// Pops the nearest-pushed entry that starts before tmax; 0 when the stack runs empty.
+static inline int tinybvh_gpu_pop( const uint32_t* stackNode, const float* stackDist, uint32_t* sp, uint32_t* node,
+	const float tmax )
+{
+	while (*sp > 0) { *sp -= 1; if (stackDist[*sp] < tmax) { *node = stackNode[*sp]; return 1; } }
+	return 0;
+}
+
+/// Grid spacing 2^(e - 127) of a quantised node from its exponent byte (0: spacing 0, a flat axis).
+static inline float tinybvh_gpu_scale( const uint32_t e, const uint32_t axis ) { return tbvh_as_float( ( ( e >> ( 8 * axis ) ) & 255 ) << 23 ); }
+/// Plane q (byte 'slot' of the word) of a quantised node: p + q * scale, exact product, one rounding.
+static inline float tinybvh_gpu_plane( const float p, const uint32_t word, const uint32_t slot, const float scale )
+{
+	return p + (float)( ( word >> ( 8 * slot ) ) & 255 ) * scale;
+}
+
+/// BVH_GPU (Aila and Laine 2009): ordered, with a stack of (node, entry distance). hit->t is the
+/// query distance on entry; a hit sets hit->prim. Returns the number of nodes visited.
+static inline uint32_t tinybvh_gpu_trace_bvh2( TINYBVH_GPU_GLOBAL const GPUNode2* nodes, TINYBVH_GPU_GLOBAL const GPUTriangle* tris,
+	const GPUQuery* q, const int anyHit, GPUHit* hit )
+{
+	uint32_t stackNode[GPU_STACK_BVH2];
+	float stackDist[GPU_STACK_BVH2];
+	uint32_t sp = 0, node = 0, steps = 0;
+	while (1)
+	{
+		steps++;
+		TINYBVH_GPU_GLOBAL const GPUNode2* n = nodes + node;
+		float d1 = tinybvh_gpu_box( n->lminx, n->lminy, n->lminz, n->lmaxx, n->lmaxy, n->lmaxz, q, hit->t );
+		float d2 = tinybvh_gpu_box( n->rminx, n->rminy, n->rminz, n->rmaxx, n->rmaxy, n->rmaxz, q, hit->t );
+		uint32_t c1 = n->left, c2 = n->right;
+		// leaf children: intersected right away
+		if (n->leftCount > 0)
+		{
+			if (d1 < hit->t && tinybvh_gpu_leaf( tris + c1, n->leftCount, q, anyHit, hit ) && anyHit) return steps;
+			d1 = INFINITY;
+		}
+		if (n->rightCount > 0)
+		{
+			if (d2 < hit->t && tinybvh_gpu_leaf( tris + c2, n->rightCount, q, anyHit, hit ) && anyHit) return steps;
+			d2 = INFINITY;
+		}
+		if (!( d1 < hit->t )) d1 = INFINITY;
+		if (!( d2 < hit->t )) d2 = INFINITY;
+		if (d2 < d1) { const float d = d1; d1 = d2, d2 = d; const uint32_t c = c1; c1 = c2, c2 = c; }
+		// pop
+		if (d1 == INFINITY) { if (!tinybvh_gpu_pop( stackNode, stackDist, &sp, &node, hit->t )) break; continue; }
+		// descend into the nearer child, push the other
+		node = c1;
+		if (d2 != INFINITY) stackNode[sp] = c2, stackDist[sp] = d2, sp++;
+	}
+	return steps;
+}
+
+/// BVH4_GPU: data is the block buffer (4 floats per block). Leaf children first, then the hit
+/// interior children nearest first (the others pushed, farthest first).
+static inline uint32_t tinybvh_gpu_trace_bvh4( TINYBVH_GPU_GLOBAL const float* data, const GPUQuery* q, const int anyHit, GPUHit* hit )
+{
+	uint32_t stackNode[GPU_STACK_BVH4];
+	float stackDist[GPU_STACK_BVH4];
+	uint32_t sp = 0, node = 0, steps = 0;
+	while (1)
+	{
+		steps++;
+		TINYBVH_GPU_GLOBAL const GPUNode4* n = (TINYBVH_GPU_GLOBAL const GPUNode4*)( data + 4 * (size_t)node );
+		const float sx = tinybvh_gpu_scale( n->e, 0 ), sy = tinybvh_gpu_scale( n->e, 1 ), sz = tinybvh_gpu_scale( n->e, 2 );
+		float dist[4];
+		uint32_t child[4], count = 0;
+		for (uint32_t i = 0; i < 4; i++)
+		{
+			const uint32_t c = n->child[i];
+			if (c == 0) continue;
+			const float d = tinybvh_gpu_box( tinybvh_gpu_plane( n->px, n->qlo[0], i, sx ), tinybvh_gpu_plane( n->py, n->qlo[1], i, sy ),
+				tinybvh_gpu_plane( n->pz, n->qlo[2], i, sz ), tinybvh_gpu_plane( n->px, n->qhi[0], i, sx ),
+				tinybvh_gpu_plane( n->py, n->qhi[1], i, sy ), tinybvh_gpu_plane( n->pz, n->qhi[2], i, sz ), q, hit->t );
+			if (!( d < hit->t )) continue;
+			if (c & 0x80000000u)  // leaf
+			{
+				TINYBVH_GPU_GLOBAL const GPUTriangle* tri = (TINYBVH_GPU_GLOBAL const GPUTriangle*)( data + 4 * (size_t)( c & 0x7fffffffu ) );
+				if (tinybvh_gpu_leaf( tri, 0xffffffffu, q, anyHit, hit ) && anyHit) return steps;
+				continue;
+			}
+			uint32_t j = count++;  // insertion: dist ascending
+			while (j > 0 && dist[j - 1] > d) dist[j] = dist[j - 1], child[j] = child[j - 1], j--;
+			dist[j] = d, child[j] = c;
+		}
+		while (count > 0 && !( dist[count - 1] < hit->t )) count--;  // a leaf may have lowered hit->t
+		if (count == 0) { if (!tinybvh_gpu_pop( stackNode, stackDist, &sp, &node, hit->t )) break; continue; }
+		for (uint32_t j = count - 1; j > 0; j--) stackNode[sp] = child[j], stackDist[sp] = dist[j], sp++;
+		node = child[0];
+	}
+	return steps;
+}
+
+/// BVH8_CWBVH (Ylitie et al. 2017, algorithm 1): a node group is (base index, bits): bits 24..31 the
+/// hit interior children still to visit (as 24 + slot ^ octinv: the highest bit is the nearest),
+/// bits 0..7 the imask of their parent; a triangle group is (base index, one bit per triangle).
+static inline uint32_t tinybvh_gpu_trace_cwbvh( TINYBVH_GPU_GLOBAL const GPUNodeCW* nodes, TINYBVH_GPU_GLOBAL const GPUTriangle* tris,
+	const GPUQuery* q, const int anyHit, GPUHit* hit )
+{
+	uint32_t stackBase[GPU_STACK_CWBVH], stackBits[GPU_STACK_CWBVH];
+	uint32_t sp = 0, steps = 0, nodeBase = 0, nodeBits = 0x80000000u, triBase = 0, triBits = 0;  // the root: slot 7 ^ octinv
+	while (1)
+	{
+		if (nodeBits > 0x00ffffffu)  // descend into the nearest remaining interior child
+		{
+			const uint32_t bit = tbvh_msb( nodeBits ), imask = nodeBits & 255;
+			nodeBits &= ~( 1u << bit );
+			if (nodeBits > 0x00ffffffu) stackBase[sp] = nodeBase, stackBits[sp] = nodeBits, sp++;
+			const uint32_t slot = ( bit - 24 ) ^ q->octinv;
+			TINYBVH_GPU_GLOBAL const GPUNodeCW* n = nodes + nodeBase + tbvh_popc( imask & ~( 0xffffffffu << slot ) );
+			steps++;
+			const float sx = tinybvh_gpu_scale( n->eimask, 0 ), sy = tinybvh_gpu_scale( n->eimask, 1 ), sz = tinybvh_gpu_scale( n->eimask, 2 );
+			uint32_t hits = 0;
+			for (uint32_t i = 0; i < 8; i++)
+			{
+				const uint32_t w = i >> 2, s = i & 3, meta = ( n->meta[w] >> ( 8 * s ) ) & 255;
+				if (meta == 0) continue;
+				const float d = tinybvh_gpu_box( tinybvh_gpu_plane( n->px, n->q[w], s, sx ), tinybvh_gpu_plane( n->py, n->q[2 + w], s, sy ),
+					tinybvh_gpu_plane( n->pz, n->q[4 + w], s, sz ), tinybvh_gpu_plane( n->px, n->q[6 + w], s, sx ),
+					tinybvh_gpu_plane( n->py, n->q[8 + w], s, sy ), tinybvh_gpu_plane( n->pz, n->q[10 + w], s, sz ), q, hit->t );
+				if (!( d < hit->t )) continue;
+				const uint32_t inner = ( meta & 0x18 ) == 0x18;  // 24 + slot; leaf offsets stay below 24
+				hits |= ( meta >> 5 ) << ( inner ? ( ( meta & 31 ) ^ q->octinv ) : ( meta & 31 ) );
+			}
+			nodeBase = n->childBase, nodeBits = ( hits & 0xff000000u ) | ( n->eimask >> 24 );
+			triBase = n->triBase, triBits = hits & 0x00ffffffu;
+		}
+		while (triBits != 0)  // leaf triangles of the node just visited
+		{
+			const uint32_t b = tbvh_msb( triBits );
+			triBits &= ~( 1u << b );
+			if (tinybvh_gpu_triangle( tris + triBase + b, q, hit ) && anyHit) return steps;
+		}
+		if (nodeBits <= 0x00ffffffu)  // pop
+		{
+			if (sp == 0) break;
+			sp--, nodeBase = stackBase[sp], nodeBits = stackBits[sp];
+		}
+	}
+	return steps;
+}
+// [gpu.shared.trav] end
+#undef TINYBVH_GPU_GLOBAL
+
+// What the CPU references of the three layouts share: the query, the hit record, the result.
+template <class Trace> int32_t GPUClosest( Ray& ray, const bool ready, Trace&& trace )
+{
+	GPUQuery q;
+	if (!ready || !tinybvh_gpu_setup( ray.O.x, ray.O.y, ray.O.z, ray.D.x, ray.D.y, ray.D.z, &q )) return 0;
+	GPUHit hit = { ray.hit.t, 0, 0, 0xffffffffu };
+	const int32_t steps = (int32_t)trace( &q, 0, &hit );
+	if (hit.prim != 0xffffffffu) StoreHit( ray, hit.prim, hit.t, hit.u, hit.v );
+	return steps;
+}
+template <class Trace> bool GPUAnyHit( const Ray& ray, const bool ready, Trace&& trace )
+{
+	GPUQuery q;
+	if (!ready || !tinybvh_gpu_setup( ray.O.x, ray.O.y, ray.O.z, ray.D.x, ray.D.y, ray.D.z, &q )) return false;
+	GPUHit hit = { ray.hit.t, 0, 0, 0xffffffffu };
+	trace( &q, 1, &hit );
+	return hit.prim != 0xffffffffu;
+}
+
+} // namespace detail
+
+int32_t BVH_GPU::Intersect( Ray& ray ) const
+{
+	return detail::GPUClosest( ray, bvhNode && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_bvh2( bvhNode, tris, q, any, h ); } );
+}
+bool BVH_GPU::IsOccluded( const Ray& ray ) const
+{
+	return detail::GPUAnyHit( ray, bvhNode && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_bvh2( bvhNode, tris, q, any, h ); } );
+}
+int32_t BVH4_GPU::Intersect( Ray& ray ) const
+{
+	return detail::GPUClosest( ray, bvh4Data && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_bvh4( &bvh4Data->x, q, any, h ); } );
+}
+bool BVH4_GPU::IsOccluded( const Ray& ray ) const
+{
+	return detail::GPUAnyHit( ray, bvh4Data && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_bvh4( &bvh4Data->x, q, any, h ); } );
+}
+int32_t BVH8_CWBVH::Intersect( Ray& ray ) const
+{
+	return detail::GPUClosest( ray, bvh8Node && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_cwbvh( bvh8Node, bvh8Tris, q, any, h ); } );
+}
+bool BVH8_CWBVH::IsOccluded( const Ray& ray ) const
+{
+	return detail::GPUAnyHit( ray, bvh8Node && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_cwbvh( bvh8Node, bvh8Tris, q, any, h ); } );
+}
 
 // ==== [stats] ======================================================================================
 
@@ -1623,7 +6080,10 @@ bool BVH::Validate( std::string* reason ) const
 	auto fail = [&]( const char* text ) { if (reason) *reason = text; return false; };
 	if (idxCount == 0) return true;
 	if (!bvhNode || !primIdx) return fail( "no nodes or indices" );
-	if (idxCount > triCount) return fail( "more primitive references than primitives" );
+	// A spatially split tree (BuildHQ: refittable is false) may reference a primitive in several
+	// leaves, each bounding only its clipped part: there each usable primitive is needed at least once
+	// and a leaf box must overlap, not contain, the primitive's box.
+	if (refittable && idxCount > triCount) return fail( "more primitive references than primitives" );
 	uint32_t* seen = (uint32_t*)context.malloc( ( (size_t)triCount + usedNodes ) * sizeof( uint32_t ), context.userdata );
 	if (!seen) return fail( "out of memory while validating" );
 	memset( seen, 0, ( (size_t)triCount + usedNodes ) * sizeof( uint32_t ) );
@@ -1653,10 +6113,11 @@ bool BVH::Validate( std::string* reason ) const
 			{
 				const uint32_t prim = primIdx[n.leftFirst + i];
 				if (prim >= triCount) { snprintf( msg, sizeof( msg ), "leaf %u holds primitive %u >= triCount", it.node, prim ), ok = false; break; }
-				if (seen[prim]++) { snprintf( msg, sizeof( msg ), "primitive %u referenced twice", prim ), ok = false; break; }
+				if (seen[prim]++ && refittable) { snprintf( msg, sizeof( msg ), "primitive %u referenced twice", prim ), ok = false; break; }
 				bvhvec3 lo, hi;
 				if (!detail::PrimitiveBox( in, prim, lo, hi )) { snprintf( msg, sizeof( msg ), "primitive %u is unusable but in the tree", prim ), ok = false; break; }
-				if (lo.x < n.aabbMin.x || lo.y < n.aabbMin.y || lo.z < n.aabbMin.z || hi.x > n.aabbMax.x || hi.y > n.aabbMax.y || hi.z > n.aabbMax.z)
+				if (!refittable ? ( hi.x < n.aabbMin.x || hi.y < n.aabbMin.y || hi.z < n.aabbMin.z || lo.x > n.aabbMax.x || lo.y > n.aabbMax.y || lo.z > n.aabbMax.z )
+					: ( lo.x < n.aabbMin.x || lo.y < n.aabbMin.y || lo.z < n.aabbMin.z || hi.x > n.aabbMax.x || hi.y > n.aabbMax.y || hi.z > n.aabbMax.z ))
 					snprintf( msg, sizeof( msg ), "leaf %u does not contain primitive %u", it.node, prim ), ok = false;
 			}
 			continue;
@@ -1682,7 +6143,7 @@ bool BVH::Validate( std::string* reason ) const
 		{
 			bvhvec3 lo, hi;
 			const bool usable = detail::PrimitiveBox( in, i, lo, hi );
-			if (usable && seen[i] != 1) { snprintf( msg, sizeof( msg ), "primitive %u is not in the tree", i ), ok = false; break; }
+			if (usable && ( refittable ? seen[i] != 1 : seen[i] == 0 )) { snprintf( msg, sizeof( msg ), "primitive %u is not in the tree", i ), ok = false; break; }
 			refs += seen[i];
 		}
 		if (ok && refs != idxCount) snprintf( msg, sizeof( msg ), "%u references in leaves, idxCount is %u", refs, idxCount ), ok = false;
@@ -1691,11 +6152,366 @@ bool BVH::Validate( std::string* reason ) const
 	return ok ? true : fail( msg );
 }
 
+// End-point overlap, Aila, Karras, Laine 2013, "On Quality Metrics of Bounding Volume Hierarchies":
+// EPO = sum over nodes n of C(n) * A( triangles outside n's subtree, clipped to n's box ) / A( all
+// triangles ), with C(n) = c_trav for interior nodes and c_int * count for leaves. Per triangle, a walk
+// from the root: a node holds the triangle when one of its leaves does (preorder numbers: n holds
+// leaf l when pre(n) <= pre(l) < pre(n) + size(n)); a node that neither holds nor meets the triangle
+// ends the walk down that branch. Triangles are clipped to boxes in double (Sutherland-Hodgman).
+namespace detail {
+
+inline double ClippedTriangleArea( const bvhvec4& a, const bvhvec4& b, const bvhvec4& c, const bvhvec3& lo, const bvhvec3& hi )
+{
+	double poly[2][9][3];
+	const bvhvec4* v[3] = { &a, &b, &c };
+	for (int i = 0; i < 3; i++) poly[0][i][0] = v[i]->x, poly[0][i][1] = v[i]->y, poly[0][i][2] = v[i]->z;
+	int count = 3, cur = 0;
+	for (int plane = 0; plane < 6 && count > 0; plane++)  // keep the side inside min (0..2) / max (3..5)
+	{
+		const int axis = plane % 3;
+		const double bound = plane < 3 ? (double)lo[axis] : (double)hi[axis], sign = plane < 3 ? 1 : -1;
+		int out = 0;
+		for (int i = 0; i < count; i++)
+		{
+			const double* p = poly[cur][i];
+			const double* q = poly[cur][( i + 1 ) % count];
+			const double dp = ( p[axis] - bound ) * sign, dq = ( q[axis] - bound ) * sign;
+			if (dp >= 0) { for (int k = 0; k < 3; k++) poly[1 - cur][out][k] = p[k]; out++; }
+			if (( dp >= 0 ) != ( dq >= 0 ))
+			{
+				const double t = dp / ( dp - dq );
+				for (int k = 0; k < 3; k++) poly[1 - cur][out][k] = p[k] + ( q[k] - p[k] ) * t;
+				out++;
+			}
+		}
+		count = out, cur = 1 - cur;
+	}
+	double cx = 0, cy = 0, cz = 0;  // area of the convex polygon: a fan from its first vertex
+	for (int i = 1; i + 1 < count; i++)
+	{
+		const double* o = poly[cur][0];
+		const double e[3] = { poly[cur][i][0] - o[0], poly[cur][i][1] - o[1], poly[cur][i][2] - o[2] };
+		const double f[3] = { poly[cur][i + 1][0] - o[0], poly[cur][i + 1][1] - o[1], poly[cur][i + 1][2] - o[2] };
+		cx += e[1] * f[2] - e[2] * f[1], cy += e[2] * f[0] - e[0] * f[2], cz += e[0] * f[1] - e[1] * f[0];
+	}
+	return 0.5 * std::sqrt( cx * cx + cy * cy + cz * cz );
+}
+
+} // namespace detail
+
+float BVH::EPOCost() const
+{
+	if (!bvhNode || idxCount == 0 || customGetAABB || !verts) return 0;
+	// preorder numbers and subtree sizes; the preorder number of the leaf of every reference
+	const uint32_t n = usedNodes;
+	uint32_t* pre = (uint32_t*)context.malloc( ( 2 * (size_t)n + 2 * (size_t)idxCount ) * sizeof( uint32_t ), context.userdata );
+	if (!pre) return 0;
+	uint32_t *size = pre + n, *ref = size + n;  // ref: (prim, leaf preorder number) pairs, sorted by prim
+	uint32_t sp = 0, counter = 0;
+	struct Frame { uint32_t node; bool done; } frames[2 * TINYBVH_MAX_DEPTH + 4];
+	frames[sp++] = { 0, false };
+	while (sp > 0)  // iterative postorder for the sizes
+	{
+		const Frame f = frames[--sp];
+		const BVHNode& node = bvhNode[f.node];
+		if (f.done) { size[f.node] = counter - pre[f.node]; continue; }
+		pre[f.node] = counter++;
+		frames[sp++] = { f.node, true };
+		if (node.isLeaf())
+		{
+			for (uint32_t i = 0; i < node.triCount; i++) ref[2 * ( node.leftFirst + i )] = primIdx[node.leftFirst + i], ref[2 * ( node.leftFirst + i ) + 1] = pre[f.node];
+			continue;
+		}
+		if (sp + 2 > 2 * TINYBVH_MAX_DEPTH + 4) break;
+		frames[sp++] = { node.leftFirst + 1, false }, frames[sp++] = { node.leftFirst, false };
+	}
+	struct Pair { uint32_t prim, leaf; };
+	Pair* refs = (Pair*)ref;
+	std::sort( refs, refs + idxCount, []( const Pair& a, const Pair& b ) { return a.prim < b.prim || ( a.prim == b.prim && a.leaf < b.leaf ); } );
+	const detail::TriangleFetch fetch{ verts, vertIdx };
+	const uint32_t threads = detail::BuildThreads( buildThreads, idxCount * 4 );
+	double partEPO[64] = {}, partArea[64] = {};
+	detail::Fork( threads, [&]( uint32_t ti ) {
+		const uint32_t a = (uint32_t)( (uint64_t)idxCount * ti / threads ), b = (uint32_t)( (uint64_t)idxCount * ( ti + 1 ) / threads );
+		uint32_t st[TINYBVH_MAX_DEPTH + 2];
+		for (uint32_t r = a; r < b; r++)
+		{
+			if (r > 0 && refs[r].prim == refs[r - 1].prim) continue;  // once per triangle, by its first reference
+			uint32_t last = r;
+			while (last + 1 < idxCount && refs[last + 1].prim == refs[r].prim) last++;
+			const bvhvec4 *v0, *v1, *v2;
+			fetch.Get( refs[r].prim, v0, v1, v2 );
+			const bvhvec3 tlo = tinybvh_min( tinybvh_min( bvhvec3( *v0 ), bvhvec3( *v1 ) ), bvhvec3( *v2 ) );
+			const bvhvec3 thi = tinybvh_max( tinybvh_max( bvhvec3( *v0 ), bvhvec3( *v1 ) ), bvhvec3( *v2 ) );
+			partArea[ti] += 0.5 * tinybvh_length( tinybvh_cross( bvhvec3( *v1 ) - bvhvec3( *v0 ), bvhvec3( *v2 ) - bvhvec3( *v0 ) ) );
+			uint32_t top = 0;
+			st[top++] = 0;
+			while (top > 0)
+			{
+				const uint32_t ni = st[--top];
+				const BVHNode& node = bvhNode[ni];
+				bool holds = false;
+				for (uint32_t k = r; k <= last && !holds; k++) holds = refs[k].leaf >= pre[ni] && refs[k].leaf < pre[ni] + size[ni];
+				if (!holds)
+				{
+					if (thi.x < node.aabbMin.x || thi.y < node.aabbMin.y || thi.z < node.aabbMin.z || tlo.x > node.aabbMax.x ||
+						tlo.y > node.aabbMax.y || tlo.z > node.aabbMax.z) continue;
+					const double area = detail::ClippedTriangleArea( *v0, *v1, *v2, node.aabbMin, node.aabbMax );
+					if (area <= 0) continue;
+					partEPO[ti] += area * ( node.isLeaf() ? (double)c_int * node.triCount : (double)c_trav );
+				}
+				if (!node.isLeaf() && top + 2 <= TINYBVH_MAX_DEPTH + 2) st[top++] = node.leftFirst, st[top++] = node.leftFirst + 1;
+			}
+		}
+	} );
+	context.free( pre, context.userdata );
+	double epo = 0, area = 0;
+	for (uint32_t ti = 0; ti < threads; ti++) epo += partEPO[ti], area += partArea[ti];
+	return area > 0 ? (float)( epo / area ) : 0;
+}
+
 // ==== [io] =========================================================================================
+// File format, version TINYBVH_FILE_VERSION (1); independent of the library version. Integers and
+// floats in the byte order of the writer; a reader of the other byte order sees a wrong magic.
+//
+//   header, 96 bytes:
+//     0  char[8] magic "tinybvh\0"    8 u32 0x01020304 (byte order)  12 u32 format version
+//    16  u32 layout (BVHBase::BVHLayout id)  20 u32 flags: 1 indexed, 2 custom geometry, 4 not refittable
+//    24  u32 library version (major << 16 | minor << 8 | sub; informative)  28 u32 block count
+//    32  u32 triCount  36 u32 idxCount  40 u64 input fingerprint: Checksum of the x, y, z of every
+//        vertex (and of the indices) the tree was built over  48 f32 c_trav  52 f32 c_int
+//    56  f32 aabbMin[3]  68 f32 aabbMax[3]  80 u32 reserved[2] (0)  88 u64 Checksum of bytes 0..87
+//   then 'block count' blocks, each:
+//     u32 tag (four characters)  u32 element bytes  u64 element count  payload  u64 Checksum of payload
+//   BVH (layout 1): "NODE" usedNodes x 32 bytes (BVHNode as in memory: indices, no pointers), then
+//   "PIDX" idxCount x 4 bytes.
+// Checksum: 64-bit FNV-style over 32-bit words, h = ( h ^ word ) * 0x100000001b3, so any change of
+// a single word always changes it. Load checks all of it, then the fingerprint against the vertices
+// it is given, then the tree itself (Validate). Another layout adds Save/Load in a few lines: a
+// FileHeader, WriteHeader / WriteBlock for its arrays, and ReadHeader / ReadBlock on the way back.
+
+namespace detail {
+
+inline uint64_t Checksum( const void* data, size_t bytes, uint64_t h = 0xcbf29ce484222325ull )
+{
+	const uint8_t* p = (const uint8_t*)data;
+	for (size_t i = 0; i + 4 <= bytes; i += 4)
+	{
+		uint32_t w;
+		memcpy( &w, p + i, 4 );
+		h = ( h ^ w ) * 0x100000001b3ull;
+	}
+	uint32_t tail = 0;  // the last 1..3 bytes, then the length
+	if (bytes & 3) memcpy( &tail, p + ( bytes & ~(size_t)3 ), bytes & 3 );
+	h = ( h ^ tail ) * 0x100000001b3ull;
+	return ( h ^ (uint64_t)bytes ) * 0x100000001b3ull;
+}
+
+// Fingerprint of what a tree was built over: x, y, z of the triangle vertices (or of every vertex of
+// the slice, plus the indices). Identical input, identical fingerprint.
+inline uint64_t InputFingerprint( const BuildInput& in )
+{
+	uint64_t h = Checksum( &in.primCount, 4 );
+	const uint32_t vertices = in.indices ? in.verts.count : in.primCount * 3;
+	for (uint32_t i = 0; i < vertices && in.verts; i++) h = Checksum( &in.verts[i].x, 12, h );
+	if (in.indices) h = Checksum( in.indices, (size_t)in.primCount * 3 * sizeof( uint32_t ), h );
+	return h;
+}
+
+struct FileHeader
+{
+	uint32_t layout = 0, flags = 0, blockCount = 0, triCount = 0, idxCount = 0;
+	uint64_t fingerprint = 0;
+	float c_trav = 0, c_int = 0;
+	bvhvec3 aabbMin, aabbMax;
+	enum { INDEXED = 1, CUSTOM = 2, NOT_REFITTABLE = 4, BYTES = 96 };
+};
+
+inline uint32_t FileTag( const char* s ) { return (uint32_t)s[0] | (uint32_t)s[1] << 8 | (uint32_t)s[2] << 16 | (uint32_t)s[3] << 24; }
+
+// Writes; after the first failure every call does nothing and ok stays false.
+struct FileOut
+{
+	FILE* f = nullptr;
+	bool ok = false;
+	void Put( const void* data, size_t bytes ) { ok = ok && fwrite( data, 1, bytes, f ) == bytes; }
+};
+
+// Reads; error holds the first failure (nullptr while all is well). remaining: bytes left in the file.
+struct FileIn
+{
+	FILE* f = nullptr;
+	uint64_t remaining = 0;
+	const char* error = nullptr;
+	bool Get( void* data, size_t bytes )
+	{
+		if (error) return false;
+		if (bytes > remaining || fread( data, 1, bytes, f ) != bytes) { error = "the file is truncated"; return false; }
+		remaining -= bytes;
+		return true;
+	}
+};
+
+inline void WriteHeader( FileOut& out, const FileHeader& h )
+{
+	uint8_t b[FileHeader::BYTES] = {};
+	const uint32_t words[8] = { 0x01020304u, TINYBVH_FILE_VERSION, h.layout, h.flags,
+		TINY_BVH_VERSION_MAJOR << 16 | TINY_BVH_VERSION_MINOR << 8 | TINY_BVH_VERSION_SUB, h.blockCount, h.triCount, h.idxCount };
+	memcpy( b, "tinybvh", 8 ), memcpy( b + 8, words, 32 ), memcpy( b + 40, &h.fingerprint, 8 );
+	memcpy( b + 48, &h.c_trav, 4 ), memcpy( b + 52, &h.c_int, 4 ), memcpy( b + 56, &h.aabbMin.x, 12 ), memcpy( b + 68, &h.aabbMax.x, 12 );
+	const uint64_t sum = Checksum( b, 88 );
+	memcpy( b + 88, &sum, 8 );
+	out.Put( b, sizeof( b ) );
+}
+
+// Reads and checks a header: magic, byte order, checksum, format version, layout.
+inline bool ReadHeader( FileIn& in, FileHeader& h, uint32_t layout )
+{
+	uint8_t b[FileHeader::BYTES];
+	if (!in.Get( b, sizeof( b ) )) return false;
+	uint32_t words[8];
+	uint64_t sum;
+	memcpy( words, b + 8, 32 ), memcpy( &sum, b + 88, 8 );
+	if (memcmp( b, "tinybvh", 8 ) != 0 || words[0] != 0x01020304u) { in.error = "not a tinybvh file (or written on a machine of another byte order)"; return false; }
+	if (sum != Checksum( b, 88 )) { in.error = "the header is corrupt (checksum)"; return false; }
+	if (words[1] != TINYBVH_FILE_VERSION) { in.error = "the file has another format version"; return false; }
+	if (words[2] != layout) { in.error = "the file holds another layout"; return false; }
+	h.layout = words[2], h.flags = words[3], h.blockCount = words[5], h.triCount = words[6], h.idxCount = words[7];
+	memcpy( &h.fingerprint, b + 40, 8 ), memcpy( &h.c_trav, b + 48, 4 ), memcpy( &h.c_int, b + 52, 4 );
+	memcpy( &h.aabbMin.x, b + 56, 12 ), memcpy( &h.aabbMax.x, b + 68, 12 );
+	return true;
+}
+
+inline void WriteBlock( FileOut& out, const char* tag, const void* data, uint32_t elementBytes, uint64_t count )
+{
+	const uint32_t head[2] = { FileTag( tag ), elementBytes };
+	const uint64_t sum = Checksum( data, (size_t)( elementBytes * count ) );
+	out.Put( head, 8 ), out.Put( &count, 8 );
+	if (count) out.Put( data, (size_t)( elementBytes * count ) );
+	out.Put( &sum, 8 );
+}
+
+// A block's header: the tag and element size must match, the count must be in [minCount, maxCount]
+// and fit in what is left of the file (so a corrupt count never drives an allocation).
+inline bool ReadBlockHeader( FileIn& in, const char* tag, uint32_t elementBytes, uint64_t minCount, uint64_t maxCount, uint64_t& count )
+{
+	uint32_t head[2];
+	if (!in.Get( head, 8 ) || !in.Get( &count, 8 )) return false;
+	if (head[0] != FileTag( tag ) || head[1] != elementBytes) { in.error = "a block has the wrong tag or element size"; return false; }
+	if (count < minCount || count > maxCount || count * elementBytes + 8 > in.remaining) { in.error = "a block has an impossible count"; return false; }
+	return true;
+}
+
+inline bool ReadBlockPayload( FileIn& in, void* data, size_t bytes )
+{
+	uint64_t sum;
+	if (!in.Get( data, bytes ) || !in.Get( &sum, 8 )) return false;
+	if (sum != Checksum( data, bytes )) { in.error = "a block is corrupt (checksum)"; return false; }
+	return true;
+}
+
+bool Maintenance::Load( BVH& bvh, const char* fileName, const BuildInput& input )
+{
+	bvh.lastError[0] = 0;
+	BVH tmp( bvh.context );  // filled, checked, then moved into bvh; bvh is emptied on failure
+	tmp.buildThreads = bvh.buildThreads, tmp.hqbvhbins = bvh.hqbvhbins, tmp.hqHalfBins = bvh.hqHalfBins;
+	tmp.hqSlack = bvh.hqSlack, tmp.useFullSweep = bvh.useFullSweep;
+	FileIn in;
+	FileHeader h;
+	in.f = fileName ? fopen( fileName, "rb" ) : nullptr;
+	std::string why;
+	if (!in.f) in.error = "cannot open the file";
+	else if (fseek( in.f, 0, SEEK_END ) != 0 || ftell( in.f ) < 0) in.error = "cannot read the file";
+	else in.remaining = (uint64_t)ftell( in.f ), fseek( in.f, 0, SEEK_SET );
+	if (!in.error && ReadHeader( in, h, BVHBase::LAYOUT_BVH ))
+	{
+		if (h.flags & FileHeader::CUSTOM) in.error = "the file holds a custom-geometry tree";
+		else if (( ( h.flags & FileHeader::INDEXED ) != 0 ) != ( input.indices != nullptr )) in.error = "indexed and non-indexed input do not match";
+		else if (h.triCount != input.primCount) in.error = "the triangle count does not match";
+		else if (h.blockCount != 2 || h.idxCount > 8 * (uint64_t)h.triCount) in.error = "the header has impossible counts";
+		else if (h.fingerprint != InputFingerprint( input )) in.error = "the vertices differ from those the tree was built over";
+	}
+	uint64_t nodes = 0, refs = 0;
+	if (!in.error && ReadBlockHeader( in, "NODE", sizeof( BVH::BVHNode ), 1, 2 * (uint64_t)std::max( h.idxCount, 1u ), nodes ))
+	{
+		const uint32_t prims = std::max( std::max( h.triCount, h.idxCount ), (uint32_t)( nodes + 1 ) / 2 );
+		if (!tmp.Reserve( prims )) in.error = "out of memory";
+		else if (ReadBlockPayload( in, tmp.bvhNode, (size_t)nodes * sizeof( BVH::BVHNode ) ) &&
+			ReadBlockHeader( in, "PIDX", 4, h.idxCount, h.idxCount, refs ) && ReadBlockPayload( in, tmp.primIdx, (size_t)refs * 4 ) &&
+			in.remaining != 0) in.error = "the file has trailing bytes";
+	}
+	if (in.f) fclose( in.f );
+	if (!in.error)
+	{
+		tmp.triCount = h.triCount, tmp.idxCount = h.idxCount, tmp.usedNodes = (uint32_t)nodes;
+		tmp.verts = input.verts, tmp.vertIdx = input.indices, tmp.c_trav = h.c_trav, tmp.c_int = h.c_int;
+		tmp.aabbMin = h.aabbMin, tmp.aabbMax = h.aabbMax, tmp.refittable = !( h.flags & FileHeader::NOT_REFITTABLE );
+		PrimitiveFragments( input, tmp.fragment );
+		const BVH::BVHNode& root = tmp.bvhNode[0];
+		if (!tmp.Validate( &why )) why = "the tree in it is invalid: " + why, in.error = why.c_str();
+		else if (h.idxCount > 0 && ( memcmp( &root.aabbMin, &h.aabbMin, 12 ) != 0 || memcmp( &root.aabbMax, &h.aabbMax, 12 ) != 0 ))
+			in.error = "the root bounds do not match the header";
+		else if (h.idxCount == 0 && ( !root.isLeaf() ? root.leftFirst != 0 || nodes != 1 : true )) in.error = "the empty tree is malformed";
+	}
+	if (in.error)
+	{
+		char msg[160];
+		snprintf( msg, sizeof( msg ), "BVH::Load( %.40s ): %s", fileName ? fileName : "(null)", in.error );
+		bvh = BVH( bvh.context );  // empty and usable
+		bvh.buildThreads = tmp.buildThreads, bvh.hqbvhbins = tmp.hqbvhbins, bvh.hqHalfBins = tmp.hqHalfBins;
+		bvh.hqSlack = tmp.hqSlack, bvh.useFullSweep = tmp.useFullSweep;
+		bvh.Fail( msg );
+		return false;
+	}
+	bvh = static_cast<BVH&&>( tmp );
+	return true;
+}
+
+} // namespace detail
+
+bool BVH::Save( const char* fileName ) const
+{
+	lastError[0] = 0;
+	if (customGetAABB) { Fail( "BVH::Save: custom-geometry trees cannot be saved (Load takes vertices)" ); return false; }
+	if (!bvhNode || usedNodes == 0) { Fail( "BVH::Save: there is no tree: build one first" ); return false; }
+	detail::FileHeader h;
+	h.layout = LAYOUT_BVH, h.flags = ( vertIdx ? h.INDEXED : 0 ) | ( refittable ? 0 : h.NOT_REFITTABLE ), h.blockCount = 2;
+	h.triCount = triCount, h.idxCount = idxCount, h.c_trav = c_trav, h.c_int = c_int, h.aabbMin = bvhNode[0].aabbMin, h.aabbMax = bvhNode[0].aabbMax;
+	detail::BuildInput in = detail::InputOf( *this );
+	h.fingerprint = detail::InputFingerprint( in );
+	detail::FileOut out;
+	out.f = fileName ? fopen( fileName, "wb" ) : nullptr;
+	out.ok = out.f != nullptr;
+	detail::WriteHeader( out, h );
+	detail::WriteBlock( out, "NODE", bvhNode, sizeof( BVHNode ), usedNodes );
+	detail::WriteBlock( out, "PIDX", primIdx, 4, idxCount );
+	if (out.f && fclose( out.f ) != 0) out.ok = false;
+	if (!out.ok) { Fail( "BVH::Save: cannot write the file" ); return false; }
+	return true;
+}
+
+bool BVH::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
+{
+	detail::BuildInput in;
+	in.verts = bvhvec4slice( vertices, primCount * 3 ), in.primCount = primCount;
+	return detail::Maintenance::Load( *this, fileName, in );
+}
+
+#ifndef NO_INDEXED_GEOMETRY
+bool BVH::Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
+{
+	uint32_t maxIndex = 0;  // as Build: the slice spans the largest index
+	for (size_t i = 0; i < (size_t)primCount * 3; i++) maxIndex = std::max( maxIndex, indices[i] );
+	detail::BuildInput in;
+	in.verts = bvhvec4slice( vertices, primCount ? maxIndex + 1 : 0 ), in.indices = indices, in.primCount = primCount;
+	return detail::Maintenance::Load( *this, fileName, in );
+}
+#endif
 
 } // namespace tinybvh
 
 #undef TINYBVH_SSE
+#undef TINYBVH_AVX2
 #endif // TINYBVH_IMPLEMENTATION
 
 #undef TINYBVH_ALIGNED

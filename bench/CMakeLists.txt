@@ -7,23 +7,24 @@ string(TOUPPER "${CMAKE_BUILD_TYPE}" _tinybvh_bench_bt)
 string(STRIP "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_tinybvh_bench_bt}}" _tinybvh_bench_flags)
 set(_tinybvh_bench_isa "$<JOIN:$<TARGET_PROPERTY:tinybvh_isa,INTERFACE_COMPILE_OPTIONS>, >")
 
-# ---- embree_compare: tinybvh against Embree 3 (build time, SAH, single-thread traversal) --------------
+# ---- tinybvh_bench: every tinybvh builder and layout against Embree 3 (see bench/README.md) ---------
 find_package(embree 3 CONFIG QUIET)
 if(embree_FOUND AND TARGET embree)
-  add_executable(tinybvh_embree_compare embree_compare.cpp)
-  target_link_libraries(tinybvh_embree_compare PRIVATE
+  add_executable(tinybvh_bench bench.cpp bench_rays.cpp bench_metrics.cpp bench_embree.cpp)
+  target_link_libraries(tinybvh_bench PRIVATE
     tinybvh::tinybvh tbx_common tinybvh_isa tinybvh_shared embree Threads::Threads)
-  target_compile_definitions(tinybvh_embree_compare PRIVATE
+  target_compile_options(tinybvh_bench PRIVATE "$<IF:$<CXX_COMPILER_ID:MSVC>,/W4,-Wall;-Wextra>")
+  target_compile_definitions(tinybvh_bench PRIVATE
     "TBX_BUILD_TYPE=\"${CMAKE_BUILD_TYPE}\""
     "TBX_CXX_FLAGS=\"${_tinybvh_bench_flags}\""
     "TBX_ISA_FLAGS=\"${_tinybvh_bench_isa}\"")
-  # A quick run on small meshes: checks that tinybvh and Embree agree ray by ray (exit code 1 if not).
-  # The timings it prints mean nothing at this size and never fail the test.
-  add_test(NAME bench_embree_compare_quick
-           COMMAND tinybvh_embree_compare --repeat 1 --passes 1 --width 320 --height 240 --inside
-                   teapot bunny_lowres)
-  set_tests_properties(bench_embree_compare_quick PROPERTIES LABELS "bench" TIMEOUT 60)
-  message(STATUS "tinybvh: Embree ${embree_VERSION} found, building tinybvh_embree_compare")
+  # Quick mode: one small scene, few rays. Fails (exit 1) when any system disagrees with Embree;
+  # the timings it prints mean nothing at this size and never fail the test.
+  add_test(NAME bench_quick COMMAND tinybvh_bench --quick)
+  # The same on a small voxel world, meshed by the bench (two triangles per exposed voxel face).
+  add_test(NAME bench_quick_voxels COMMAND tinybvh_bench --quick --scene voxel:rock)
+  set_tests_properties(bench_quick bench_quick_voxels PROPERTIES LABELS "bench" TIMEOUT 60)
+  message(STATUS "tinybvh: Embree ${embree_VERSION} found, building tinybvh_bench")
 else()
-  message(STATUS "tinybvh: Embree 3 not found (find_package(embree 3 CONFIG)), skipping tinybvh_embree_compare")
+  message(STATUS "tinybvh: Embree 3 not found (find_package(embree 3 CONFIG)), skipping tinybvh_bench")
 endif()

@@ -25,3 +25,17 @@ add_test(NAME example_renderer_missing_scene
 
 set_tests_properties(example_minimal example_renderer example_renderer_missing_scene PROPERTIES
   LABELS "examples" TIMEOUT 120)
+
+# voxel: the voxel renderer of the voxel series (parts 1-6), headless and in a window; see voxel/.
+add_subdirectory(voxel)
+
+# gpu_minimal: CPU build -> GPU layouts -> OpenCL device -> one batch of rays, checked against the CPU
+# reference of each layout. Needs OpenCL (kernels/tinybvh_cl.cmake); exit 77 (skipped) without a device.
+include(${PROJECT_SOURCE_DIR}/kernels/tinybvh_cl.cmake)
+if(TINYBVH_HAVE_OPENCL)
+  add_executable(gpu_minimal gpu_minimal/gpu_minimal.cpp)
+  target_link_libraries(gpu_minimal PRIVATE tinybvh_cl tinybvh_isa)
+  target_compile_options(gpu_minimal PRIVATE ${_tbx_example_warnings})
+  add_test(NAME example_gpu_minimal COMMAND gpu_minimal)
+  set_tests_properties(example_gpu_minimal PROPERTIES LABELS "examples;kernels" SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()

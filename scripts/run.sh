@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # The main command: installs missing Debian packages, configures build/ (Release), builds only the
-# program below, and runs it headless. Now: the triangle-mesh renderer, which writes out/render.png
-# and prints the BVH build time and the primary / shadow ray throughput (MRays/s).
+# program below, and runs it headless. Now: the voxel renderer (examples/voxel), which path traces the
+# viking scene (128^3 voxels) to out/voxel.png and prints its speed (Mrays/s).
 # To run another program, change TARGET, BINARY and ARGS. Extra arguments go to the program.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
-TARGET=renderer                      # the CMake target to build
-BINARY=build/examples/renderer       # where the build puts it
-ARGS=(--out out/render.png)          # its arguments (scene: the default samurai_monastry.obj)
+TARGET=voxel                         # the CMake target to build
+BINARY=build/examples/voxel/voxel    # where the build puts it
+ARGS=(--scene viking --mode pt --spp 4 --frames 16 --out out/voxel.png)  # its arguments
 
 bash scripts/setup.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release

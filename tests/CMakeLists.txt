@@ -53,6 +53,24 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
 endif()
 tbt_add_test(test_math test_math.cpp)
 tbt_add_test(test_oracle test_oracle.cpp)
+# BVH_SoA, BVH_Double (RayEx) and BVH::Intersect256Rays against the plain BVH and the oracle
+tbt_add_test(test_soa test_soa.cpp)
+tbt_add_test(test_double test_double.cpp)
+tbt_add_test(test_packets test_packets.cpp)
+# maintenance: Refit; BVH_Verbose, Optimize, leaf operations, EPOCost; Save / Load (maint_checks.h)
+tbt_add_test(test_refit test_refit.cpp)
+tbt_add_test(test_optimize test_optimize.cpp)
+tbt_add_test(test_serialize test_serialize.cpp)
+# GPU layouts: test_gpu_layouts (CPU side, label unit); test_kernels (OpenCL, label kernels: skipped
+# with a message where no OpenCL device exists; built only where OpenCL is found).
+tbt_add_test(test_gpu_layouts test_gpu_layouts.cpp)
+include(${PROJECT_SOURCE_DIR}/kernels/tinybvh_cl.cmake)
+if(TINYBVH_HAVE_OPENCL)
+  add_executable(test_kernels test_kernels.cpp)
+  target_link_libraries(test_kernels PRIVATE tbt_common tinybvh_impl tinybvh_cl GTest::gtest_main)
+  target_compile_options(test_kernels PRIVATE ${_tbt_warnings})
+  gtest_discover_tests(test_kernels PROPERTIES LABELS kernels TIMEOUT 600 DISCOVERY_TIMEOUT 60)
+endif()
 
 # ---- configurations: one executable each; NAME|MACRO,MACRO=VALUE,... ---------------------------------
 set(_tbt_configs

@@ -1,5 +1,6 @@
-# tbx_common: what examples, tests and benchmarks share - OBJ loading (mesh.h), PNG output and image
-# input (image.h), the shared-data path (paths.h), and the header-only camera.h, timer.h, parallel.h.
+# tbx_common: what examples, tests and benchmarks share - OBJ loading (mesh.h), voxel worlds
+# (voxelfile.h), PNG output and image input (image.h), the shared-data path (paths.h), and the
+# header-only camera.h, timer.h, parallel.h.
 # It includes tiny_bvh.h WITHOUT the implementation: every executable compiles TINYBVH_IMPLEMENTATION
 # in exactly one .cpp file of its own. Include as "common/mesh.h" or "mesh.h" (both folders are public).
 #
@@ -25,11 +26,13 @@ else()
   message(STATUS "tbx_common: OpenImageIO ${OpenImageIO_VERSION} (CMake package)")
 endif()
 
-add_library(tbx_common STATIC mesh.cpp image.cpp paths.cpp)
+find_package(ZLIB REQUIRED)  # voxelfile.cpp: the gzip voxel worlds (Debian: zlib1g-dev)
+set_target_properties(ZLIB::ZLIB PROPERTIES IMPORTED_GLOBAL TRUE)
+add_library(tbx_common STATIC mesh.cpp image.cpp paths.cpp voxelfile.cpp)
 target_include_directories(tbx_common PUBLIC
   "${CMAKE_CURRENT_SOURCE_DIR}"
   "${CMAKE_CURRENT_SOURCE_DIR}/..")
 target_link_libraries(tbx_common
   PUBLIC tinybvh::tinybvh tinybvh_shared tinybvh_isa Threads::Threads
-  PRIVATE tinyobjloader::tinyobjloader ${TBX_OIIO_TARGET})
+  PRIVATE tinyobjloader::tinyobjloader ${TBX_OIIO_TARGET} ZLIB::ZLIB)
 target_compile_options(tbx_common PRIVATE "$<IF:$<CXX_COMPILER_ID:MSVC>,/W4,-Wall;-Wextra>")

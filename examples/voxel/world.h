@@ -1,0 +1,43 @@
+// world.h - the voxel world of the voxel renderer: a dense N^3 grid over the unit cube (y up), and
+// the scenes it can hold: the shared worlds and MagicaVoxel files (through tbx::LoadVoxelFile) and
+// the procedural scenes of the voxel series.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "voxelfile.h"
+
+namespace voxel
+{
+
+// A cell is 0 (empty) or 0xMMRRGGBB: colour RRGGBB, material MM.
+enum Material : uint32_t { DIFFUSE = 0, MIRROR = 1, GLASS = 2, EMISSIVE = 3 };
+inline uint32_t MaterialOf( uint32_t cell ) { return cell >> 24; }
+inline uint32_t Cell( uint32_t rgb, uint32_t material = DIFFUSE ) { return ( rgb & 0xffffff ) | ( material << 24 ); }
+
+/// The grid (size N, a power of two; cells[x + y*N + z*N*N]) with two views of its empty space for the
+/// DDA: a bit per cell (1/32 of the cells' memory, 256 KiB at 128^3, so that the empty cells a ray
+/// crosses are read from the cache) and, per 8^3 brick, the Chebyshev distance in bricks to the nearest
+/// brick with a filled cell (0: this brick has one), so that a ray crosses empty space in a few steps
+/// ("proximity clouds", Cohen & Sheffer 1994, on a brick grid). Still one flat grid of cells.
+struct World : tbx::VoxelGrid
+{
+	std::vector<uint8_t> filled;  // bit (i & 7) of byte i >> 3: cells[i] != 0
+	std::vector<uint8_t> bricks;  // per brick (bx + by*B + bz*B*B, B = ceil(N / 8)): distance, at most kMaxSkip
+	static constexpr int kMaxSkip = 16;
+	static constexpr int kBrickShift = 3;  // bricks of 4^3 cells (measured against 8^3: see the README)
+	/// Rebuilds filled and bricks from cells; call after changing cells.
+	void Update();
+};
+
+/// Fills world with a scene: "noise" (the series' template world: fractal noise, orange gradient),
+/// "room" (part 2: a room with a red, a glass green and a blue cube, mirror floor), "pillars" (part 4:
+/// a floor and four pillars), "furnace" (a white floor slab, for the white furnace test), a file name in
+/// ../shared/voxels such as "viking" or "vox/chr_knight.vox", or a path to a .bin / .vox file.
+/// size: world resolution (a power of two, 0 = the scene's own: 128 for procedural scenes); a file world
+/// smaller than size is placed in the middle of the floor of the larger one. False with "<file>: <reason>"
+/// in error when the scene cannot be made (unknown name, bad file, size not a power of two).
+bool MakeScene( const std::string& scene, uint32_t size, World& world, std::string& error );
+
+} // namespace voxel

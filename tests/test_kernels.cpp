@@ -1,0 +1,328 @@
+// test_kernels.cpp - the OpenCL kernels (kernels/*.cl through kernels/tinybvh_cl.h) on whatever
+// device tinybvh_cl::Device picks (PoCL on this machine): for each layout, closest hit and
+// occlusion of TINYBVH_TEST_RAYS (default 100k) rays per shared scene against BVH::Intersect /
+// IsOccluded (disagreements settled by the brute-force oracle in double), plus the kernels against
+// the layout's CPU reference; NaN / inf / zero-direction rays miss; a deep tree; an empty scene.
+// Every test is skipped, with the reason, when no OpenCL device exists. The program is built once
+// per process (PoCL also caches the compiled binary across processes).
+// Throughput figures: TINYBVH_GPU_BENCH=1 runs Kernels.Throughput (primary / shadow / diffuse rays,
+// best of 3 by profiling events; TINYBVH_GPU_BENCH_SCENE picks the scene, samurai_monastry by default).
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <utility>
+
+#include "test_common.h"
+#include "tinybvh_cl.h"
+
+namespace
+{
+
+using tinybvh::bvhvec3;
+using tinybvh::bvhvec4;
+
+struct CL
+{
+	tinybvh_cl::Device dev;
+	tinybvh_cl::Program prog;
+	bool ok = false;
+	std::string why;
+};
+
+CL& Shared()
+{
+	static CL* cl = [] {
+		CL* c = new CL;
+		if (!c->dev.Open()) c->why = c->dev.error;
+		else if (!c->prog.Build( c->dev )) c->why = "building the kernels failed:\n" + c->prog.log;
+		else
+		{
+			c->ok = true;
+			std::printf( "[ opencl   ] %s (%s); program built in %.2f s\n", c->dev.name.c_str(), c->dev.platformName.c_str(), c->prog.buildSeconds );
+		}
+		return c;
+	}();
+	return *cl;
+}
+
+// No device: skip with the reason. A device whose build fails: a failure, with the log.
+#define TBT_NEED_OPENCL()                                                          \
+	do {                                                                           \
+		if (!Shared().dev.device) GTEST_SKIP() << "no OpenCL device: " << Shared().why; \
+		ASSERT_TRUE( Shared().ok ) << Shared().why;                                \
+	} while (0)
+
+std::vector<tinybvh::GPURay> ToGPU( const std::vector<tbt::ORay>& rays, const std::vector<float>* tmax = nullptr )
+{
+	std::vector<tinybvh::GPURay> out( rays.size() );
+	for (size_t i = 0; i < rays.size(); i++) out[i] = tinybvh_cl::ToGPURay( tbt::ToRay( rays[i], tmax ? ( *tmax )[i] : 1e30f ) );
+	return out;
+}
+
+std::vector<tbt::LibHit> AsLibHits( const std::vector<tinybvh::GPUHit>& h, float tmax = 1e30f )
+{
+	std::vector<tbt::LibHit> out( h.size() );
+	for (size_t i = 0; i < h.size(); i++)
+	{
+		out[i].hit = h[i].prim != 0xffffffffu && h[i].t < tmax;
+		out[i].t = h[i].t, out[i].u = h[i].u, out[i].v = h[i].v, out[i].prim = h[i].prim;
+	}
+	return out;
+}
+
+std::vector<tbt::OHit> AsOracleHits( const std::vector<tbt::LibHit>& h )
+{
+	std::vector<tbt::OHit> out( h.size() );
+	for (size_t i = 0; i < h.size(); i++) out[i].t = h[i].t, out[i].prim = h[i].hit ? h[i].prim : tbt::kMiss;
+	return out;
+}
+
+// The kernels of one layout on the rays: checked against the BVH (through the oracle) and compared
+// with the layout's CPU reference (the same code: differences can only come from the compiler's
+// float arithmetic, and are reported).
+template <class Layout> void CheckKernels( const char* layoutName, const std::string& scene, const Layout& layout,
+	const tbt::TriangleOracle& oracle, const std::vector<tbt::ORay>& rays, const std::vector<tbt::OHit>& bvhHits,
+	const std::vector<float>& occT, const tbt::Tolerance& tol )
+{
+	CL& cl = Shared();
+	tinybvh_cl::Scene gpu;
+	ASSERT_TRUE( gpu.Upload( cl.dev, layout ) ) << gpu.error;
+	const std::vector<tinybvh::GPURay> in = ToGPU( rays ), inOcc = ToGPU( rays, &occT );
+	std::vector<tinybvh::GPUHit> hits( rays.size() );
+	std::vector<uint32_t> flags( rays.size() );
+	double msClosest = 0, msOcc = 0;
+	ASSERT_TRUE( gpu.Trace( cl.dev, cl.prog, in.data(), (uint32_t)in.size(), hits.data(), &msClosest ) ) << gpu.error;
+	ASSERT_TRUE( gpu.Occluded( cl.dev, cl.prog, inOcc.data(), (uint32_t)inOcc.size(), flags.data(), &msOcc ) ) << gpu.error;
+	const std::vector<tbt::LibHit> got = AsLibHits( hits );
+	std::vector<uint8_t> occ( flags.size() );
+	for (size_t i = 0; i < flags.size(); i++) occ[i] = flags[i] ? 1 : 0;
+
+	tbt::CheckReport closest, occlusion;
+	tbt::CheckClosest( oracle, rays, 1e30f, bvhHits, got, tol, closest );
+	tbt::CheckOccluded( oracle, rays, occT, bvhHits, occ, tol, occlusion );
+	EXPECT_EQ( closest.failures, 0u ) << scene << " " << layoutName << " kernel closest: " << closest.Summary();
+	EXPECT_EQ( occlusion.failures, 0u ) << scene << " " << layoutName << " kernel occlusion: " << occlusion.Summary();
+
+	// against the CPU reference of the same layout
+	const std::vector<tbt::LibHit> cpu = tbt::TraceClosest( layout, rays );
+	const std::vector<uint8_t> cpuOcc = tbt::TraceOccluded( layout, rays, occT );
+	size_t differ = 0, occDiffer = 0;
+	for (size_t i = 0; i < rays.size(); i++)
+	{
+		differ += cpu[i].hit != got[i].hit || ( got[i].hit && ( cpu[i].prim != got[i].prim || std::fabs( cpu[i].t - got[i].t ) > tol.tolT ) );
+		occDiffer += cpuOcc[i] != occ[i];
+	}
+	EXPECT_LE( differ, rays.size() / 1000 ) << scene << " " << layoutName << ": kernel and CPU reference differ too often";
+	EXPECT_LE( occDiffer, rays.size() / 1000 ) << scene << " " << layoutName << ": kernel and CPU reference differ too often";
+	std::printf( "[ kernel   ] %s %-9s closest %.1f ms, occluded %.1f ms; vs CPU reference: %zu / %zu differ\n"
+				 "[ kernel   ]   closest: %s\n[ kernel   ]   occlusion: %s\n",
+		scene.c_str(), layoutName, msClosest, msOcc, differ, occDiffer, closest.Summary().c_str(), occlusion.Summary().c_str() );
+}
+
+class KernelScenes : public ::testing::TestWithParam<std::string>
+{
+};
+
+TEST_P( KernelScenes, KernelsMatchBVH )
+{
+	TBT_NEED_OPENCL();
+	const std::string name = GetParam();
+	TBT_LOAD_SCENE( mesh, name );
+	tinybvh::BVH bvh;
+	bvh.Build( mesh.tris.data(), mesh.triCount );
+	tinybvh::BVH_GPU g2;
+	tinybvh::BVH4_GPU g4;
+	tinybvh::BVH8_CWBVH g8;
+	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) ) << g2.LastError() << g4.LastError() << g8.LastError();
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const tbt::Tolerance tol = tbt::ToleranceFor( bounds );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 100000 ), 2468 );
+	const tbt::TriangleOracle oracle( tbt::Floats( mesh.tris ), mesh.triCount );
+	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( bvh, rays ) );
+	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, bounds.extent, 13 );
+	CheckKernels( "BVH_GPU", name, g2, oracle, rays, bvhHits, occT, tol );
+	CheckKernels( "BVH4_GPU", name, g4, oracle, rays, bvhHits, occT, tol );
+	CheckKernels( "CWBVH", name, g8, oracle, rays, bvhHits, occT, tol );
+}
+
+INSTANTIATE_TEST_SUITE_P( Scenes, KernelScenes, ::testing::ValuesIn( tbt::SceneNames() ),
+	[]( const ::testing::TestParamInfo<std::string>& info ) { return info.param; } );
+
+// Rays that must miss, straight into the kernels (GPURay is not normalised: a zero direction
+// arrives as zero), on a scene where every sane ray from the origin would hit.
+TEST( Kernels, BadRaysMissAndEmptySceneMisses )
+{
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
+	tinybvh::BVH bvh;
+	bvh.Build( mesh.tris.data(), mesh.triCount );
+	tinybvh::BVH_GPU g2;
+	tinybvh::BVH4_GPU g4;
+	tinybvh::BVH8_CWBVH g8;
+	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) );
+	const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+	const bvhvec3 c = ( bvh.aabbMin + bvh.aabbMax ) * 0.5f;
+	const float bad[][6] = { { nan, c.y, c.z, 0, 0, 1 }, { c.x, c.y, c.z, nan, 0, 1 }, { c.x, inf, c.z, 0, 0, 1 }, { c.x, c.y, c.z, 0, 0, 0 },
+		{ c.x, c.y, c.z, -inf, 0, 0 }, { c.x, c.y, c.z, nan, nan, nan }, { -inf, -inf, -inf, 1, 1, 1 } };
+	std::vector<tinybvh::GPURay> rays;
+	for (const auto& b : bad) rays.push_back( tinybvh::GPURay{ b[0], b[1], b[2], 1e30f, b[3], b[4], b[5], 0 } );
+	auto checkMiss = [&]( const char* what, tinybvh_cl::Scene& s ) {
+		std::vector<tinybvh::GPUHit> hits( rays.size() );
+		std::vector<uint32_t> occ( rays.size() );
+		ASSERT_TRUE( s.Trace( cl.dev, cl.prog, rays.data(), (uint32_t)rays.size(), hits.data() ) ) << s.error;
+		ASSERT_TRUE( s.Occluded( cl.dev, cl.prog, rays.data(), (uint32_t)rays.size(), occ.data() ) ) << s.error;
+		for (size_t i = 0; i < rays.size(); i++)
+		{
+			EXPECT_EQ( hits[i].prim, 0xffffffffu ) << what << " ray " << i;
+			EXPECT_EQ( hits[i].t, 1e30f ) << what << " ray " << i;
+			EXPECT_EQ( occ[i], 0u ) << what << " ray " << i;
+		}
+	};
+	tinybvh_cl::Scene s2, s4, s8;
+	ASSERT_TRUE( s2.Upload( cl.dev, g2 ) && s4.Upload( cl.dev, g4 ) && s8.Upload( cl.dev, g8 ) );
+	checkMiss( "BVH_GPU", s2 ), checkMiss( "BVH4_GPU", s4 ), checkMiss( "CWBVH", s8 );
+
+	// the empty scene: every ray misses, none of the kernels reads out of bounds
+	tinybvh::BVH none;
+	none.Build( mesh.tris.data(), 0 );
+	tinybvh::BVH_GPU e2;
+	tinybvh::BVH4_GPU e4;
+	tinybvh::BVH8_CWBVH e8;
+	ASSERT_TRUE( e2.ConvertFrom( none ) && e4.ConvertFrom( none ) && e8.ConvertFrom( none ) );
+	rays.push_back( tinybvh::GPURay{ c.x, c.y, c.z, 1e30f, 0, 0, 1, 0 } );
+	tinybvh_cl::Scene t2, t4, t8;
+	ASSERT_TRUE( t2.Upload( cl.dev, e2 ) && t4.Upload( cl.dev, e4 ) && t8.Upload( cl.dev, e8 ) );
+	checkMiss( "empty BVH_GPU", t2 ), checkMiss( "empty BVH4_GPU", t4 ), checkMiss( "empty CWBVH", t8 );
+}
+
+// A tree as deep as the builder makes them (triangles halving in size), traced to its deepest
+// leaves: the kernels' fixed stacks hold.
+TEST( Kernels, DeepTree )
+{
+	TBT_NEED_OPENCL();
+	std::vector<bvhvec4> tris;
+	float s = 1;
+	for (int i = 0; i < 120; i++, s *= 0.5f)
+		tris.push_back( bvhvec4( s, 0, 0, 0 ) ), tris.push_back( bvhvec4( s * 1.5f, 0, 0, 0 ) ), tris.push_back( bvhvec4( s, s * 0.5f, s * 0.25f, 0 ) );
+	tinybvh::BVH bvh;
+	bvh.Build( tris.data(), 120 );
+	tinybvh::BVH_GPU g2;
+	tinybvh::BVH4_GPU g4;
+	tinybvh::BVH8_CWBVH g8;
+	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) );
+	const tbt::SceneBounds b = tbt::BoundsOf( &tris[0].x, 120 );
+	std::vector<tbt::ORay> rays = tbt::MakeSceneRays( &tris[0].x, 120, b, 4000, 17 );
+	for (uint32_t i = 0; i < 120; i++)
+	{
+		const float size = tris[i * 3 + 1].x - tris[i * 3].x, cx = tris[i * 3].x + size * 0.5f, cy = tris[i * 3 + 2].y / 3, cz = tris[i * 3 + 2].z / 3;
+		rays.push_back( tbt::MakeORay( cx, cy + 0.001f * size, cz - size, 0, -0.001f, 1 ) );
+	}
+	const tbt::TriangleOracle oracle( &tris[0].x, 120 );
+	const tbt::Tolerance tol = tbt::ToleranceFor( b );
+	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( bvh, rays ) );
+	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, b.extent, 5 );
+	CheckKernels( "BVH_GPU", "deep", g2, oracle, rays, bvhHits, occT, tol );
+	CheckKernels( "BVH4_GPU", "deep", g4, oracle, rays, bvhHits, occT, tol );
+	CheckKernels( "CWBVH", "deep", g8, oracle, rays, bvhHits, occT, tol );
+}
+
+// ---- throughput (only with TINYBVH_GPU_BENCH=1; no assertions on speed) ------------------------
+
+struct Rng
+{
+	uint64_t s;
+	float Next() { s ^= s << 13, s ^= s >> 7, s ^= s << 17; return (float)( ( s >> 40 ) & 0xffffff ) / 16777216.0f; }
+};
+
+TEST( Kernels, Throughput )
+{
+	const char* on = std::getenv( "TINYBVH_GPU_BENCH" );
+	if (!on || !*on || *on == '0') GTEST_SKIP() << "set TINYBVH_GPU_BENCH=1 to measure MRays/s";
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	const char* sceneEnv = std::getenv( "TINYBVH_GPU_BENCH_SCENE" );
+	const std::string name = sceneEnv && *sceneEnv ? sceneEnv : "samurai_monastry";
+	TBT_LOAD_SCENE( mesh, name );
+	tinybvh::BVH bvh;
+	bvh.Build( mesh.tris.data(), mesh.triCount );
+	tinybvh::BVH_GPU g2;
+	tinybvh::BVH4_GPU g4;
+	tinybvh::BVH8_CWBVH g8;
+	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) );
+
+	// primary: a pinhole camera looking at the centre of the bounds from the one of 8 candidate
+	// viewpoints (around the centre, at two heights) that sees the most geometry
+	const bvhvec3 lo = bvh.aabbMin, hi = bvh.aabbMax, c = ( lo + hi ) * 0.5f, ext = hi - lo;
+	auto camera = [&]( const bvhvec3& eye, int W, int H ) {
+		const bvhvec3 fwd = tinybvh::tinybvh_normalize( c - eye ), right = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( fwd, bvhvec3( 0, 1, 0 ) ) );
+		const bvhvec3 up = tinybvh::tinybvh_cross( right, fwd );
+		std::vector<tinybvh::Ray> rays;
+		for (int y = 0; y < H; y++) for (int x = 0; x < W; x++)
+			rays.emplace_back( eye, fwd + right * ( ( x + 0.5f ) / W * 2 - 1 ) * 1.2f + up * ( 1 - ( y + 0.5f ) / H * 2 ) * 0.8f );
+		size_t hits = 0;
+		for (tinybvh::Ray& r : rays) bvh.Intersect( r ), hits += r.hit.t < 1e30f;
+		return std::make_pair( hits, rays );
+	};
+	bvhvec3 eye = c;
+	size_t most = 0;
+	for (int k = 0; k < 8; k++)
+	{
+		const float dx = ( k & 1 ) ? 0.3f : -0.3f, dz = ( k & 2 ) ? 0.3f : -0.3f, dy = ( k & 4 ) ? 0.2f : 0.05f;
+		const bvhvec3 e = c + bvhvec3( dx * ext.x, dy * ext.y, dz * ext.z );
+		const size_t h = camera( e, 48, 32 ).first;
+		if (h > most) most = h, eye = e;
+	}
+	std::vector<tinybvh::Ray> primary = camera( eye, 384, 256 ).second;
+	// shadow rays to a point light above the centre, diffuse rays into the cosine hemisphere
+	const bvhvec3 light = c + bvhvec3( 0.1f * ext.x, 0.45f * ext.y, 0.05f * ext.z );
+	std::vector<tinybvh::Ray> shadow, diffuse;
+	Rng rng{ 0x9e3779b97f4a7c15ull };
+	for (const tinybvh::Ray& r : primary)
+	{
+		if (!( r.hit.t < 1e30f )) continue;
+		const bvhvec4* t = &mesh.tris[r.hit.prim * 3];
+		bvhvec3 n = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( bvhvec3( t[1] ) - bvhvec3( t[0] ), bvhvec3( t[2] ) - bvhvec3( t[0] ) ) );
+		if (tinybvh::tinybvh_dot( n, r.D ) > 0) n = n * -1.0f;
+		const bvhvec3 P = r.O + r.D * r.hit.t + n * ( 1e-4f * tinybvh::tinybvh_length( ext ) );
+		const bvhvec3 L = light - P;
+		shadow.emplace_back( P, L, tinybvh::tinybvh_length( L ) * 0.999f );
+		const float r1 = rng.Next(), r2 = rng.Next(), phi = 6.2831853f * r1, sr = std::sqrt( r2 );
+		const bvhvec3 a = std::fabs( n.x ) > 0.9f ? bvhvec3( 0, 1, 0 ) : bvhvec3( 1, 0, 0 );
+		const bvhvec3 tu = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( n, a ) ), tv = tinybvh::tinybvh_cross( n, tu );
+		diffuse.emplace_back( P, tu * ( std::cos( phi ) * sr ) + tv * ( std::sin( phi ) * sr ) + n * std::sqrt( 1 - r2 ) );
+	}
+	for (tinybvh::Ray& r : primary) r.hit = tinybvh::Intersection(), r.hit.t = 1e30f;
+
+	struct Set { const char* name; const std::vector<tinybvh::Ray>* rays; bool occlusion; } sets[3] = {
+		{ "primary", &primary, false }, { "shadow", &shadow, true }, { "diffuse", &diffuse, false } };
+	std::printf( "[ bench    ] %s, %u triangles, device %s\n", name.c_str(), mesh.triCount, cl.dev.name.c_str() );
+	std::printf( "[ bench    ] %-8s %8s %12s %12s %12s   (MRays/s, best of 3 kernel runs by profiling events)\n", "rays", "count", "BVH_GPU", "BVH4_GPU", "CWBVH" );
+	for (const Set& set : sets)
+	{
+		std::vector<tinybvh::GPURay> in;
+		for (const tinybvh::Ray& r : *set.rays) in.push_back( tinybvh_cl::ToGPURay( r ) );
+		double mrays[3] = {};
+		for (int k = 0; k < 3; k++)
+		{
+			tinybvh_cl::Scene s;
+			const bool up = k == 0 ? s.Upload( cl.dev, g2 ) : k == 1 ? s.Upload( cl.dev, g4 ) : s.Upload( cl.dev, g8 );
+			ASSERT_TRUE( up ) << s.error;
+			ASSERT_TRUE( s.Prepare( cl.dev, in.data(), (uint32_t)in.size(), sizeof( tinybvh::GPUHit ) ) ) << s.error;
+			cl_kernel kernel = set.occlusion ? cl.prog.occluded[k] : cl.prog.trace[k];
+			double best = 1e30;
+			for (int rep = 0; rep < 4; rep++)  // the first run is a warm-up
+			{
+				double ms = 0;
+				ASSERT_TRUE( s.Launch( cl.dev, kernel, (uint32_t)in.size(), &ms ) ) << s.error;
+				if (rep > 0 && ms < best) best = ms;
+			}
+			mrays[k] = in.size() / ( best * 1e-3 ) * 1e-6;
+		}
+		std::printf( "[ bench    ] %-8s %8zu %12.2f %12.2f %12.2f\n", set.name, in.size(), mrays[0], mrays[1], mrays[2] );
+	}
+}
+
+} // namespace

@@ -1,0 +1,211 @@
+// test_packets.cpp - BVH::Intersect256Rays against 256 single BVH::Intersect calls: camera tiles
+// (in the documented order, ray (py*4+px)*16 + sy*4+sx) from outside and inside every shared scene
+// must give the same hits (bit-identical; where two triangles are hit at exactly the same t the
+// packet may report the other one, which the oracle must confirm); plus packets with preset tmax,
+// axis-parallel and NaN rays, different origins, custom geometry and an empty tree.
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "test_common.h"
+
+using tinybvh::bvhvec3;
+using tinybvh::bvhvec4;
+using tinybvh::BVH;
+using tinybvh::Ray;
+
+namespace
+{
+
+// Index of sample (sx, sy) of pixel (px, py) in a 256-ray packet (../shared/API.md).
+uint32_t PacketIndex( uint32_t px, uint32_t py, uint32_t sx, uint32_t sy ) { return ( py * 4 + px ) * 16 + sy * 4 + sx; }
+
+// One 16 x 16 tile of a pinhole camera (tile tx, ty of a w x h image), in packet order.
+void CameraTile( const bvhvec3& eye, const bvhvec3& target, float fovDeg, int w, int h, int tx, int ty, Ray* out )
+{
+	const bvhvec3 f = tinybvh::tinybvh_normalize( target - eye );
+	const bvhvec3 r = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( f, bvhvec3( 0, 1, 0 ) ) ), u = tinybvh::tinybvh_cross( r, f );
+	const float th = std::tan( fovDeg * 3.14159265f / 360.0f ), aspect = (float)w / (float)h;
+	for (uint32_t py = 0; py < 4; py++) for (uint32_t px = 0; px < 4; px++) for (uint32_t sy = 0; sy < 4; sy++) for (uint32_t sx = 0; sx < 4; sx++)
+	{
+		const int x = tx * 16 + (int)( px * 4 + sx ), y = ty * 16 + (int)( py * 4 + sy );
+		const float fx = ( 2 * ( (float)x + 0.5f ) / (float)w - 1 ) * th * aspect, fy = ( 1 - 2 * ( (float)y + 0.5f ) / (float)h ) * th;
+		out[PacketIndex( px, py, sx, sy )] = Ray( eye, f + r * fx + u * fy );
+	}
+}
+
+struct Compare
+{
+	size_t rays = 0, hits = 0, ties = 0, failures = 0;
+	std::string first;
+};
+
+// The packet's answers against single-ray answers; a different prim is accepted only at exactly
+// the same t and when the oracle confirms the packet's triangle is hit there.
+void ComparePacket( const BVH& bvh, const Ray* input, const tbt::TriangleOracle* oracle, const tbt::Tolerance& tol, Compare& c )
+{
+	Ray packet[256], single[256];
+	for (int i = 0; i < 256; i++) packet[i] = single[i] = input[i];
+	bvh.Intersect256Rays( packet );
+	for (int i = 0; i < 256; i++) bvh.Intersect( single[i] );
+	for (int i = 0; i < 256; i++)
+	{
+		const Ray &p = packet[i], &s = single[i];
+		c.rays++;
+		c.hits += s.hit.t < input[i].hit.t;
+		if (p.hit.t == s.hit.t && p.hit.prim == s.hit.prim && p.hit.u == s.hit.u && p.hit.v == s.hit.v) continue;
+		if (p.hit.t == s.hit.t && p.hit.prim != s.hit.prim && oracle)
+		{
+			const tbt::ORay o = tbt::MakeORay( s.O.x, s.O.y, s.O.z, s.D.x, s.D.y, s.D.z, false );
+			if (oracle->HitsNear( o, p.hit.prim, p.hit.t, tol.tolT, tol.eps )) { c.ties++; continue; }
+		}
+		if (c.failures++ == 0)
+			c.first = "ray " + std::to_string( i ) + ": packet t " + std::to_string( p.hit.t ) + " prim " + std::to_string( p.hit.prim ) +
+				", single t " + std::to_string( s.hit.t ) + " prim " + std::to_string( s.hit.prim );
+	}
+}
+
+class PacketScene : public ::testing::TestWithParam<std::string>
+{
+};
+
+TEST_P( PacketScene, CameraTilesGiveTheHitsOfSingleRays )
+{
+	const std::string name = GetParam();
+	TBT_LOAD_SCENE( mesh, name );
+	BVH bvh;
+	bvh.Build( mesh.tris.data(), mesh.triCount );
+	const tbt::SceneBounds b = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const tbt::TriangleOracle oracle( tbt::Floats( mesh.tris ), mesh.triCount );
+	const tbt::Tolerance tol = tbt::ToleranceFor( b );
+	const bvhvec3 lo( (float)b.bmin[0], (float)b.bmin[1], (float)b.bmin[2] ), hi( (float)b.bmax[0], (float)b.bmax[1], (float)b.bmax[2] );
+	const bvhvec3 centre = ( lo + hi ) * 0.5f, ext = hi - lo;
+	const float L = (float)b.extent;
+	struct View { bvhvec3 eye, target; float fov; };
+	const View views[3] = { { centre + tinybvh::tinybvh_normalize( bvhvec3( 0.55f, 0.35f, 1.0f ) ) * ( 0.7f * L ), centre, 50 },
+		{ centre + bvhvec3( -0.9f * L, 0.1f * L, 0.05f * L ), centre, 30 },
+		{ bvhvec3( centre.x, lo.y + 0.1f * ext.y, centre.z ), bvhvec3( centre.x, lo.y + 0.1f * ext.y, centre.z ) + bvhvec3( 1.0f, -0.05f, 0.3f ), 70 } };
+	// tiles of a 256 x 192 image per view (fewer under TINYBVH_TEST_RAYS)
+	const int tilesX = 16, tilesY = 12, step = tbt::TestRayCount( 200000 ) < 100000 ? 3 : 1;
+	Compare c;
+	Ray tile[256];
+	for (const View& v : views) for (int ty = 0; ty < tilesY; ty += step) for (int tx = 0; tx < tilesX; tx += step)
+	{
+		CameraTile( v.eye, v.target, v.fov, tilesX * 16, tilesY * 16, tx, ty, tile );
+		ComparePacket( bvh, tile, &oracle, tol, c );
+	}
+	EXPECT_EQ( c.failures, 0u ) << name << ": " << c.first;
+	EXPECT_LT( c.ties, c.rays / 1000 + 2 ) << name;
+	EXPECT_GT( c.hits, c.rays / 5 ) << name;
+}
+
+INSTANTIATE_TEST_SUITE_P( Scenes, PacketScene, ::testing::ValuesIn( tbt::SceneNames() ),
+	[]( const ::testing::TestParamInfo<std::string>& p ) { return p.param; } );
+
+TEST( PacketOrder, CornerRaysOfTheTile )
+{
+	// the corners of the 16 x 16 grid are rays 0, 51, 204 and 255 (API.md)
+	EXPECT_EQ( PacketIndex( 0, 0, 0, 0 ), 0u );
+	EXPECT_EQ( PacketIndex( 3, 0, 3, 0 ), 51u );
+	EXPECT_EQ( PacketIndex( 0, 3, 0, 3 ), 204u );
+	EXPECT_EQ( PacketIndex( 3, 3, 3, 3 ), 255u );
+}
+
+class PacketOdd : public ::testing::Test
+{
+protected:
+	void SetUp() override
+	{
+		const tbx::Mesh* m = tbt::LoadScene( "bunny_lowres" );
+		ASSERT_NE( m, nullptr );
+		mesh = m;
+		bvh.Build( mesh->tris.data(), mesh->triCount );
+		bounds = tbt::BoundsOf( tbt::Floats( mesh->tris ), mesh->triCount );
+		centre = bvhvec3( (float)( bounds.bmin[0] + bounds.bmax[0] ) * 0.5f, (float)( bounds.bmin[1] + bounds.bmax[1] ) * 0.5f,
+			(float)( bounds.bmin[2] + bounds.bmax[2] ) * 0.5f );
+		eye = centre + bvhvec3( 0, 0, -2.0f * (float)bounds.extent );
+		CameraTile( eye, centre, 20, 64, 64, 1, 1, tile );
+	}
+	const tbx::Mesh* mesh = nullptr;
+	BVH bvh;
+	tbt::SceneBounds bounds;
+	bvhvec3 centre, eye;
+	Ray tile[256];
+};
+
+TEST_F( PacketOdd, PresetTmaxAxisParallelAndNaNRays )
+{
+	const tbt::TriangleOracle oracle( tbt::Floats( mesh->tris ), mesh->triCount );
+	const tbt::Tolerance tol = tbt::ToleranceFor( bounds );
+	Compare c;
+	// some rays limited to half their distance, some already 'hit' very close
+	Ray limited[256];
+	for (int i = 0; i < 256; i++) limited[i] = Ray( tile[i].O, tile[i].D, i % 3 == 0 ? 2.0f * (float)bounds.extent : i % 3 == 1 ? 1e30f : 1e-3f );
+	ComparePacket( bvh, limited, &oracle, tol, c );
+	// directions with zero components (rD = inf): the interval test is off, the slab test copes
+	Ray axis[256];
+	for (int i = 0; i < 256; i++)
+	{
+		const float dx = ( i % 16 ) < 8 ? 0.0f : 1e-3f * (float)( i % 16 ), dy = ( i / 16 ) < 8 ? 0.0f : -1e-3f * (float)( i / 16 );
+		axis[i] = Ray( eye, bvhvec3( dx, dy, 1 ) );
+	}
+	ComparePacket( bvh, axis, &oracle, tol, c );
+	// a NaN direction and a zero direction in the packet: those miss, the others are traced
+	Ray bad[256];
+	for (int i = 0; i < 256; i++) bad[i] = tile[i];
+	const float nan = std::numeric_limits<float>::quiet_NaN();
+	bad[17].D = bvhvec3( nan, 0, 1 ), bad[17].rD = bvhvec3( nan, 1e30f, 1 );
+	bad[200] = Ray( eye, bvhvec3( 0, 0, 0 ) );
+	ComparePacket( bvh, bad, &oracle, tol, c );
+	EXPECT_EQ( c.failures, 0u ) << c.first;
+	Ray check[256];
+	for (int i = 0; i < 256; i++) check[i] = bad[i];
+	bvh.Intersect256Rays( check );
+	EXPECT_EQ( check[17].hit.t, 1e30f );
+	EXPECT_EQ( check[200].hit.t, 1e30f );
+	EXPECT_GT( c.hits, 100u );
+}
+
+TEST_F( PacketOdd, DifferentOriginsCustomGeometryAndEmptyTree )
+{
+	Compare c;
+	Ray mixed[256];
+	for (int i = 0; i < 256; i++) mixed[i] = Ray( tile[i].O + bvhvec3( 0, 0.001f * (float)( i % 7 ), 0 ), tile[i].D );
+	ComparePacket( bvh, mixed, nullptr, tbt::Tolerance(), c );  // single-ray path: identical
+	EXPECT_EQ( c.failures, 0u ) << c.first;
+	EXPECT_EQ( c.ties, 0u );
+
+	BVH empty;
+	empty.Build( (const bvhvec4*)nullptr, 0 );
+	Ray r[256];
+	for (int i = 0; i < 256; i++) r[i] = tile[i];
+	empty.Intersect256Rays( r );
+	for (int i = 0; i < 256; i++) EXPECT_EQ( r[i].hit.t, 1e30f );
+
+	// custom geometry: boxes of the triangles, hit as the triangles themselves via the callback
+	static const tbx::Mesh* m = nullptr;
+	m = mesh;
+	BVH custom;
+	custom.Build( []( const unsigned i, bvhvec3& lo, bvhvec3& hi ) {
+		const bvhvec3 a = m->tris[i * 3], b = m->tris[i * 3 + 1], cc = m->tris[i * 3 + 2];
+		lo = tinybvh::tinybvh_min( tinybvh::tinybvh_min( a, b ), cc ), hi = tinybvh::tinybvh_max( tinybvh::tinybvh_max( a, b ), cc );
+	}, mesh->triCount );
+	custom.customIntersect = []( Ray& ray, const unsigned i ) {
+		// Moeller-Trumbore, enough for a callback
+		const bvhvec3 a = m->tris[i * 3], e1 = bvhvec3( m->tris[i * 3 + 1] ) - a, e2 = bvhvec3( m->tris[i * 3 + 2] ) - a;
+		const bvhvec3 p = tinybvh::tinybvh_cross( ray.D, e2 );
+		const float det = tinybvh::tinybvh_dot( e1, p );
+		if (std::fabs( det ) < 1e-12f) return false;
+		const bvhvec3 s = ray.O - a, q = tinybvh::tinybvh_cross( s, e1 );
+		const float u = tinybvh::tinybvh_dot( s, p ) / det, v = tinybvh::tinybvh_dot( ray.D, q ) / det, t = tinybvh::tinybvh_dot( e2, q ) / det;
+		if (u < 0 || v < 0 || u + v > 1 || !( t > 0 && t < ray.hit.t )) return false;
+		ray.hit.t = t, ray.hit.u = u, ray.hit.v = v, ray.hit.prim = i;
+		return true;
+	};
+	Compare cc;
+	ComparePacket( custom, tile, nullptr, tbt::Tolerance(), cc );
+	EXPECT_EQ( cc.failures, 0u ) << cc.first;
+	EXPECT_GT( cc.hits, 50u );
+}
+
+} // namespace
