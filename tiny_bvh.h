@@ -80,7 +80,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     Save/Load, independent of the library version), TINYBVH_MAX_DEPTH (64: no builder makes a deeper
     tree, so a 64-entry traversal stack never overflows), TINYBVH_IMPLEMENTATION_DONE (guards against
     a second copy of the implementation), the defaults of the macros above, and internal ones that
-    are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE, TINYBVH_AVX2.
+    are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE, TINYBVH_AVX2 (and
+    TINYBVH_GPU_GLOBAL, only around the shared GPU traversal block of [trav.gpu]).
 
 ==== Behaviour on odd input (the contract the tests hold us to) ======================================
 
@@ -110,8 +111,26 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH::Intersect256Rays(rays)      256 rays, one origin, (py*4+px)*16 + sy*4+sx order: packet traversal
     BVH_SoA::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Refit / Optimize / Save / Load
     BVH_Double::Build(dbl3 verts, n) / Build(getAABB dbl, n) / Intersect(RayEx) / IsOccluded(RayEx) / Validate
+    BVH_GPU / BVH4_GPU / BVH8_CWBVH::Build / BuildHQ / BuildAVX / ConvertFrom(bvh or MBVH) / Intersect /
+        IsOccluded (CPU reference of the OpenCL kernels in kernels/; same code); BVH8_CWBVH::Save / Load
     BVH::SAHCost(node)  NodeCount()  LeafCount()  PrimCount(node)  Validate(&why)
     BVHBase::LastError()             the message of the last failure of this object ("" if none)
+    BVH::EPOCost()                   end-point overlap metric (Aila, Karras, Laine 2013)
+    BVH::Refit()                     new boxes after the vertices moved (see "Animated geometry")
+    BVH::Optimize(rounds, extreme)   reinsertion optimiser (Bittner et al. 2013), then CombineLeafs
+    BVH::CombineLeafs(maxPrims)  SplitLeafs(maxPrims)  Compact()   leaf operations; repack depth first
+    BVH_Verbose::ConvertFrom(bvh) / Optimize / SAHCost / Validate; back with BVH::ConvertFrom(verbose)
+    BVH::Save(file)  Load(file, verts, n)  Load(file, verts, indices, n)   checked files ([io])
+
+==== Animated geometry: refit or rebuild ============================================================
+
+    Refit() keeps the tree and recomputes every box from the current vertices (same triangles, same
+    order) in one pass over the nodes: about 1.4 ms for the 125k triangles of samurai_monastry on one
+    core, bound by the ~10 MB of vertices, nodes and indices it streams. The tree still groups the
+    triangles that were close at build time, so quality decays as they drift apart: refit for motion
+    that keeps neighbourhoods (skinning, waves, cloth), rebuild (Build reuses the buffers) after large
+    or topological changes, or when SAHCost() has grown well beyond that of a fresh build. BuildHQ
+    trees (clipped leaves) and TLASes are rebuilt, never refitted (Refit refuses them).
 */
 
 #ifndef TINY_BVH_H_
@@ -742,9 +761,18 @@ public:
 	/// Closest hit, the same answer as BVH::Intersect; returns the number of nodes visited.
 	int32_t Intersect( Ray& ray ) const;
 	bool IsOccluded( const Ray& ray ) const;
-	/// Recomputes every box from the current vertices (same triangle count, same order), in this tree
-	/// and in bvh; the topology is kept.
-	void Refit();
+	/// Recomputes every box from the current vertices (same triangle count, same order), in bvh
+	/// (BVH::Refit) and in this tree; the topology is kept. False, with LastError, where BVH::Refit
+	/// refuses (e.g. after BuildHQ); then nothing changed.
+	bool Refit();
+	/// Save writes bvh (BVH::Save: its format and checks); Load reads it back for these vertices and
+	/// collapses it again (leafPrims as for ConvertFrom). False with LastError as BVH::Save / Load;
+	/// a failed Load leaves the tree empty and usable.
+	bool Save( const char* fileName ) const;
+	bool Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount, uint32_t leafPrims = 0 );
+#ifndef NO_INDEXED_GEOMETRY
+	bool Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount, uint32_t leafPrims = 0 );
+#endif
 	float SAHCost() const;                   // the BVH::SAHCost formula over the wide tree
 	int32_t NodeCount() const;               // nodes reachable from the root (leaves included)
 	int32_t LeafCount() const;
@@ -873,6 +901,13 @@ public:
 		if (!tree.Optimize( iterations, extreme )) { Fail( tree.LastError() ); return false; }
 		return ConvertFrom( tree );
 	}
+	/// Save writes bvh (BVH::Save: its format and checks); Load reads it back for these vertices and
+	/// converts again (milliseconds per million triangles). False with LastError as BVH::Load.
+	bool Save( const char* fileName ) const;
+	bool Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount );
+#ifndef NO_INDEXED_GEOMETRY
+	bool Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount );
+#endif
 	/// Bytes of this layout's own arrays (nodes and leaf blocks), without mbvh and bvh.
 	size_t UsedBytes() const { return (size_t)usedNodes * sizeof( Node ) + (size_t)usedBlocks * sizeof( LeafBlock ); }
 
@@ -967,6 +1002,11 @@ private:
 // file and prepends it, with #line directives, to the kernel source: the kernels read exactly the
 // bytes these structs describe, and compiler messages point back into tiny_bvh.h. The OpenCL side
 // defines uint32_t and TINYBVH_ALIGNED itself (kernels/tinybvh_prelude.cl).
+// Versus BVH::Intersect: the same hits (tests/test_gpu_layouts.cpp, tests/test_kernels.cpp), except
+// that the GPU triangle test runs in float: a triangle whose edge-function products underflow float
+// (edges below ~1e-19 in ray-relative coordinates) is missed where the BVH's double test hits it.
+// Triangles only (no custom geometry); the layouts copy the triangles, so they keep working after
+// the vertex array is gone.
 // [gpu.shared.types] begin
 /// Limits of the GPU traversals (the kernels size their stacks with these). The converters refuse
 /// (Fail) a tree that would need more: BVH_GPU pushes at most one entry per level, BVH4_GPU three,
@@ -1034,10 +1074,8 @@ typedef struct TINYBVH_ALIGNED( 16 ) GPUHit
 	float t, u, v; uint32_t prim;
 } GPUHit;
 // [gpu.shared.types] end
-#ifndef __OPENCL_VERSION__
 static_assert( sizeof( GPUTriangle ) == 48 && sizeof( GPUNode2 ) == 64 && sizeof( GPUNode4 ) == 64, "GPU layout sizes" );
 static_assert( sizeof( GPUNodeCW ) == 80 && sizeof( GPURay ) == 32 && sizeof( GPUHit ) == 16, "GPU layout sizes" );
-#endif
 
 /// BVH_GPU: the binary BVH in the node format of GPUNode2, depth-first (the nearer-looking child
 /// first), triangles copied in leaf order. ConvertFrom is a single pass over the BVH.
@@ -1491,6 +1529,7 @@ struct Builder
 	float ctrav, cint;
 	// The other builders hook in here (their node splitters are defined in their own sections).
 	bool avx = false;                   // BuildAVX: frag holds the records themselves, in tree order
+	BVH::Fragment* frag2 = nullptr;     // BuildAVX: records of odd-depth nodes (partitions go across)
 	SweepState* sweep = nullptr;        // full-sweep SAH ([build.sweep])
 	SpatialState* spatial = nullptr;    // BuildHQ ([build.sbvh])
 	uint32_t capacity = 0;              // BuildHQ: reference slots of the root (0: n)
@@ -1941,10 +1980,11 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 {
 	float smin[3], scale[3];
 	AxisScales( t.cent, BINS, smin, scale );
+	const BVH::Fragment* records = ( t.depth & 1 ) ? frag2 : frag;  // see PartitionRecords
 #if TINYBVH_AVX2
 	AVXBins<BINS> packed;
 	BinNode( t, mayFork, packed, [&]( uint32_t first, uint32_t count, AVXBins<BINS>& out ) {
-		const BVH::Fragment* rec = frag + first;
+		const BVH::Fragment* rec = records + first;
 		const __m256 keep = _mm256_castsi256_ps( _mm256_setr_epi32( -1, -1, -1, 0, -1, -1, -1, 0 ) );
 		const __m256 flipMin = _mm256_setr_ps( -0.0f, -0.0f, -0.0f, 0, 0, 0, 0, 0 );
 		const __m128 vmin = _mm_setr_ps( smin[0], smin[1], smin[2], 0 ), vscale = _mm_setr_ps( scale[0], scale[1], scale[2], 0 );
@@ -2010,7 +2050,7 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 #else
 	Bins<BINS> bins;
 	BinNode( t, mayFork, bins, [&]( uint32_t first, uint32_t count, Bins<BINS>& out ) {
-		const BVH::Fragment* rec = frag + first;
+		const BVH::Fragment* rec = records + first;
 		const f4 vmin = f4_load4( smin[0], smin[1], smin[2], 0 ), vscale = f4_load4( scale[0], scale[1], scale[2], 0 );
 		for (uint32_t i = 0; i < count; i++)
 		{
@@ -2032,30 +2072,33 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 // Partition, so the same primitives go left; only their order inside a child can differ.
 inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent ) const
 {
-	BVH::Fragment* rec = frag + t.first;
+	// Out of place, from this depth's buffer into the other one, without branches: every record is
+	// written at both ends and only one end advances. The source stays intact, so a node that ends up
+	// a leaf after all still finds its records where its depth says.
+	BVH::Fragment* src = ( ( t.depth & 1 ) ? frag2 : frag ) + t.first;
+	BVH::Fragment* rec = ( ( t.depth & 1 ) ? frag : frag2 ) + t.first;
 	const int a = s.axis;
 	uint32_t leftCount;
 	if (s.median)
 	{
 		leftCount = t.count / 2;
-		std::nth_element( rec, rec + leftCount, rec + t.count, [a]( const BVH::Fragment& x, const BVH::Fragment& y ) {
+		std::nth_element( src, src + leftCount, src + t.count, [a]( const BVH::Fragment& x, const BVH::Fragment& y ) {
 			const float sx = x.bmin[a] + x.bmax[a], sy = y.bmin[a] + y.bmax[a];
 			return sx < sy || ( sx == sy && x.primIdx < y.primIdx );
 		} );
+		memcpy( rec, src, t.count * sizeof( BVH::Fragment ) );
 	}
 	else
 	{
-		auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[a] + f.bmax[a], s.smin, s.scale, s.bins ) < s.bin; };
-		uint32_t i = 0, j = t.count;
-		while (true)
+		uint32_t l = 0, r = t.count - 1;
+		for (uint32_t i = 0; i < t.count; i++)
 		{
-			while (i < j && goesLeft( rec[i] )) i++;
-			while (i < j && !goesLeft( rec[j - 1] )) j--;
-			if (i + 1 >= j) break;
-			std::swap( rec[i], rec[j - 1] );
-			i++, j--;
+			const BVH::Fragment& f = src[i];
+			const uint32_t left = BinOf( f.bmin[a] + f.bmax[a], s.smin, s.scale, s.bins ) < s.bin ? 1 : 0;
+			rec[l] = f, rec[r] = f;
+			l += left, r -= 1 - left;
 		}
-		leftCount = i;
+		leftCount = l;
 		if (s.bounds)
 		{
 			lbox = s.lbox, rbox = s.rbox, lcent = s.lcent, rcent = s.rcent;
@@ -2125,7 +2168,7 @@ inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t th
 	bvh.idxCount = valid;
 	bvh.aabbMin = box.Min(), bvh.aabbMax = box.Max();
 	if (valid == 0) return true;
-	rec = (BVH::Fragment*)bvh.Allocate( (size_t)valid * sizeof( BVH::Fragment ) );
+	rec = (BVH::Fragment*)bvh.Allocate( 2 * (size_t)valid * sizeof( BVH::Fragment ) );  // both buffers
 	if (!rec) { bvh.idxCount = 0; return false; }
 	Fork( threads, [&]( uint32_t ti ) {
 		uint32_t a, b, o = parts[ti].offset;
@@ -2157,13 +2200,20 @@ inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 		return;
 	}
 	Builder b{ bvh, rec, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
-	b.avx = true;
+	b.avx = true, b.frag2 = rec + bvh.idxCount;
 	b.Run( rootCent, bvh.idxCount );
-	const uint32_t n = bvh.idxCount;
-	Fork( threads, [&]( uint32_t ti ) {
-		const uint32_t a = (uint32_t)( (uint64_t)n * ti / threads ), e = (uint32_t)( (uint64_t)n * ( ti + 1 ) / threads );
-		for (uint32_t i = a; i < e; i++) bvh.primIdx[i] = rec[i].primIdx;
-	} );
+	// primIdx from the records: each leaf's are in the buffer of its depth's parity
+	struct Item { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0;
+	stack[sp++] = { 0, 0 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		const BVH::BVHNode& node = bvh.bvhNode[it.node];
+		if (!node.isLeaf()) { stack[sp++] = { node.leftFirst + 1, it.depth + 1 }, stack[sp++] = { node.leftFirst, it.depth + 1 }; continue; }
+		const BVH::Fragment* leafRecs = ( ( it.depth & 1 ) ? b.frag2 : rec ) + node.leftFirst;
+		for (uint32_t i = 0; i < node.triCount; i++) bvh.primIdx[node.leftFirst + i] = leafRecs[i].primIdx;
+	}
 	bvh.Free( rec );
 	Finish( bvh );
 }
@@ -2420,9 +2470,11 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 	if (!( maxExt > 0 )) return false;
 	const f4 inv = f4_set( 1.0f / maxExt );  // relative areas, as in SplitBinned
 	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+	// nb: spatial bins; ob: object bins, as many as Build uses at the top where that is more
 	const uint32_t nb = st.bins + ( st.halfBins && ( t.depth & 1 ) ? 1 : 0 );
+	const uint32_t ob = count > TINYBVH_TOP_BINS_ABOVE ? std::max( nb, (uint32_t)TINYBVH_TOP_BINS ) : nb, mb = std::max( nb, ob );
 	HQBins bins;
-	bins.Clear( nb );
+	bins.Clear( mb );
 	// Fills bins over the node's references with binRange( first, count, bins ); on all threads at the
 	// top of the tree (partial bins allocated through the context, merged in thread order).
 	auto binAll = [&]( auto&& binRange ) {
@@ -2431,14 +2483,14 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 		if (!part) { binRange( 0, count, bins ); return; }
 		Fork( forkThreads, [&]( uint32_t ti ) {
 			const uint32_t a = (uint32_t)( (uint64_t)count * ti / forkThreads ), b = (uint32_t)( (uint64_t)count * ( ti + 1 ) / forkThreads );
-			part[ti].Clear( nb ), binRange( a, b - a, part[ti] );
+			part[ti].Clear( mb ), binRange( a, b - a, part[ti] );
 		} );
-		for (uint32_t ti = 0; ti < forkThreads; ti++) bins.Merge( part[ti], nb );
+		for (uint32_t ti = 0; ti < forkThreads; ti++) bins.Merge( part[ti], mb );
 		bvh.Free( part );
 	};
 	// object split: centroid bins, as Build
 	float smin[3], scale[3];
-	AxisScales( t.cent, nb, smin, scale );
+	AxisScales( t.cent, ob, smin, scale );
 	binAll( [&]( uint32_t first, uint32_t n, HQBins& out ) {
 		for (uint32_t i = first; i < first + n; i++)
 		{
@@ -2447,7 +2499,7 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 			f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), f4_load4( smin[0], smin[1], smin[2], 0 ) ), f4_load4( scale[0], scale[1], scale[2], 0 ) ) );
 			for (int a = 0; a < 3; a++)
 			{
-				const uint32_t b = std::min( (uint32_t)pos[a], nb - 1 );
+				const uint32_t b = std::min( (uint32_t)pos[a], ob - 1 );
 				out.obj[a][b].Grow( lo, hi ), out.objCount[a][b]++;
 			}
 		}
@@ -2463,10 +2515,10 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 	{
 		Box4 acc;
 		uint32_t n = 0;
-		for (uint32_t b = 0; b < nb - 1; b++)
+		for (uint32_t b = 0; b < ob - 1; b++)
 			acc.Grow( bins.obj[a][b] ), n += bins.objCount[a][b], leftBox[b] = acc, leftArea[b] = n ? acc.RelativeHalfArea( inv ) : 0, leftCount[b] = n;
 		acc = Box4(), n = 0;
-		for (uint32_t b = nb - 1; b > 0; b--)
+		for (uint32_t b = ob - 1; b > 0; b--)
 		{
 			acc.Grow( bins.obj[a][b] ), n += bins.objCount[a][b];
 			if (n == 0 || leftCount[b - 1] == 0) continue;
@@ -2528,7 +2580,7 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 	if (objAxis < 0 && spAxis < 0) return false;  // a leaf is cheapest
 	// partition: the left child's references end up in [0, nl), the right child's in [nl, nl + nr)
 	uint32_t nl = 0, nr = 0;
-	auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[objAxis] + f.bmax[objAxis], smin[objAxis], scale[objAxis], nb ) < objBin; };
+	auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[objAxis] + f.bmax[objAxis], smin[objAxis], scale[objAxis], ob ) < objBin; };
 	if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
 	{
 		const int a = LongestAxis( t.cent );
@@ -2947,6 +2999,7 @@ template <class Source> bool Maintenance::Pack( BVH& bvh, const Source& src, uin
 	BVH::BVHNode* out = (BVH::BVHNode*)bvh.Allocate( 2 * (size_t)cap * sizeof( BVH::BVHNode ) );
 	uint32_t* prims = out ? (uint32_t*)bvh.Allocate( (size_t)cap * sizeof( uint32_t ) ) : nullptr;
 	if (!prims) { bvh.Free( out ); return false; }
+	memset( out + 1, 0, sizeof( BVH::BVHNode ) );  // the unused slot: defined bytes (files, copies)
 	const BuildInput in = InputOf( bvh );
 	struct Item { uint32_t src, dst, depth; } stack[TINYBVH_MAX_DEPTH + 2];
 	uint32_t sp = 0, used = 2, cursor = 0;
@@ -3589,9 +3642,11 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 	return true;
 }
 
-template <int M> void MBVH<M>::Refit()
+template <int M> bool MBVH<M>::Refit()
 {
-	if (!mbvhNode || idxCount == 0) return;
+	// The binary tree first (BVH::Refit; it refuses trees that cannot be refitted, e.g. BuildHQ's).
+	if (!bvh.Refit()) { Fail( bvh.LastError() ); return false; }
+	if (!mbvhNode || idxCount == 0) return true;
 	detail::BuildInput in;
 	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
 	auto leafBox = [&]( uint32_t first, uint32_t count, bvhvec3& lo, bvhvec3& hi ) {
@@ -3613,29 +3668,33 @@ template <int M> void MBVH<M>::Refit()
 		n.aabbMin = lo, n.aabbMax = hi;
 	}
 	aabbMin = mbvhNode[0].aabbMin, aabbMax = mbvhNode[0].aabbMax;
-	// The binary tree too, so bvh stays usable: reverse depth-first order visits children first,
-	// whatever order its nodes are stored in.
-	uint32_t* order = (uint32_t*)Allocate( (size_t)bvh.usedNodes * sizeof( uint32_t ) );
-	if (!order) return;
-	uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
-	stack[sp++] = 0;
-	while (sp > 0)
-	{
-		const uint32_t i = stack[--sp];
-		order[count++] = i;
-		const BVH::BVHNode& n = bvh.bvhNode[i];
-		if (!n.isLeaf() && sp + 2 <= TINYBVH_MAX_DEPTH + 2) stack[sp++] = n.leftFirst, stack[sp++] = n.leftFirst + 1;
-	}
-	while (count-- > 0)
-	{
-		BVH::BVHNode& n = bvh.bvhNode[order[count]];
-		if (n.isLeaf()) { leafBox( n.leftFirst, n.triCount, n.aabbMin, n.aabbMax ); continue; }
-		const BVH::BVHNode &l = bvh.bvhNode[n.leftFirst], &r = bvh.bvhNode[n.leftFirst + 1];
-		n.aabbMin = tinybvh_min( l.aabbMin, r.aabbMin ), n.aabbMax = tinybvh_max( l.aabbMax, r.aabbMax );
-	}
-	Free( order );
-	bvh.aabbMin = aabbMin, bvh.aabbMax = aabbMax;
+	return true;
 }
+
+template <int M> bool MBVH<M>::Save( const char* fileName ) const
+{
+	if (bvh.Save( fileName )) return true;
+	Fail( bvh.LastError() );
+	return false;
+}
+
+template <int M> bool MBVH<M>::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount, uint32_t leafPrims )
+{
+	const bool loaded = bvh.Load( fileName, vertices, primCount );
+	const bool converted = ConvertFrom( bvh, leafPrims );  // after a failure bvh is empty: so is this tree
+	if (!loaded) Fail( bvh.LastError() );
+	return loaded && converted;
+}
+
+#ifndef NO_INDEXED_GEOMETRY
+template <int M> bool MBVH<M>::Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount, uint32_t leafPrims )
+{
+	const bool loaded = bvh.Load( fileName, vertices, indices, primCount );
+	const bool converted = ConvertFrom( bvh, leafPrims );
+	if (!loaded) Fail( bvh.LastError() );
+	return loaded && converted;
+}
+#endif
 
 // The MBVH's metrics and checks sit here, beside the collapse whose output they describe.
 template <int M> float MBVH<M>::SAHCost() const
@@ -3720,7 +3779,7 @@ template <int W> bool WideCPU<W>::ConvertFrom( const BVH& source )
 template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
 {
 	lastError[0] = 0;
-	usedNodes = usedBlocks = 0;
+	usedNodes = usedBlocks = triCount = idxCount = 0;  // until the conversion succeeds, every ray misses
 	if (&source != &mbvh && !mbvh.ConvertFrom( source.bvh, leafPrims )) { Fail( mbvh.LastError() ); return false; }
 	if (bvh.customGetAABB) { Fail( "BVH4_CPU / BVH8_CPU: custom geometry is not supported (triangles only)" ); return false; }
 	typedef typename MBVH<W>::MBVHNode MNode;
@@ -3786,9 +3845,34 @@ template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
 
 template <int W> bool WideCPU<W>::Refit()
 {
-	mbvh.Refit();
+	if (!mbvh.Refit()) { Fail( mbvh.LastError() ); return false; }
 	return ConvertFrom( mbvh );
 }
+
+template <int W> bool WideCPU<W>::Save( const char* fileName ) const
+{
+	if (mbvh.Save( fileName )) return true;
+	Fail( mbvh.LastError() );
+	return false;
+}
+
+template <int W> bool WideCPU<W>::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
+{
+	const bool loaded = mbvh.Load( fileName, vertices, primCount, leafPrims );
+	const bool converted = ConvertFrom( mbvh );  // after a failure mbvh is empty: so is this layout
+	if (!loaded) Fail( mbvh.LastError() );
+	return loaded && converted;
+}
+
+#ifndef NO_INDEXED_GEOMETRY
+template <int W> bool WideCPU<W>::Load( const char* fileName, const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
+{
+	const bool loaded = mbvh.Load( fileName, vertices, indices, primCount, leafPrims );
+	const bool converted = ConvertFrom( mbvh );
+	if (!loaded) Fail( mbvh.LastError() );
+	return loaded && converted;
+}
+#endif
 
 } // namespace detail
 
@@ -4721,12 +4805,13 @@ bool BVH::IsOccluded( const Ray& ray ) const
 // 8 at a time (AVX; one at a time without it). Same hits as 256 Intersect calls: every per-ray box
 // test accepts at least what BoxEntry / BoxPair accept, and every hit is decided by the same
 // watertight IntersectTriangle with the ray's own RayQuery; the 8-wide float test in front of it
-// only skips rays that certainly miss a triangle (see PacketRejects). Rays whose origin differs from
-// ray 0's, or that are invalid, and custom geometry take the single-ray path.
+// only skips rays that certainly miss a triangle (see PacketRejects). Invalid rays (NaN, zero
+// direction) stay inactive and miss; a packet whose origins differ, custom geometry and a failed
+// allocation take the single-ray path.
 
 namespace detail {
 
-struct TINYBVH_ALIGNED( 64 ) Packet256
+struct alignas( 64 ) Packet256
 {
 	float rx[256], ry[256], rz[256], t[256];      // reciprocal directions; tmax (lowered by hits)
 	float sx[256], sy[256];                       // shear constants of the watertight test
@@ -4734,7 +4819,7 @@ struct TINYBVH_ALIGNED( 64 ) Packet256
 	uint32_t ref[256];                            // reference of the closest hit so far
 	RayQueryT<float> q[256];                      // each ray's triangle test constants
 	uint8_t uniformK[32];                         // group of 8 shares kx, ky, kz
-	uint8_t hit[256];
+	uint8_t hit[256], valid[256];
 	float ox, oy, oz;
 	float rmin[3], rmax[3];                       // bounds of rD over the packet (interval test)
 	bool interval;                                // all rD finite: the interval test is valid
@@ -4898,22 +4983,25 @@ void BVH::Intersect256Rays( Ray* first ) const
 		coherent = first[i].O.x == first[0].O.x && first[i].O.y == first[0].O.y && first[i].O.z == first[0].O.z;
 	// The packet state is 26 KB: from the context rather than the caller's stack.
 	detail::Packet256* heap = coherent ? (detail::Packet256*)context.malloc( sizeof( detail::Packet256 ), context.userdata ) : nullptr;
-	bool valid = heap != nullptr;
-	for (uint32_t i = 0; i < 256 && valid; i++) valid = detail::SetupQueryT<float>( first[i].O, first[i].D, first[i].rD, heap->q[i] );
-	if (!valid)  // incoherent, invalid rays, custom geometry or no memory: one ray at a time
+	if (!heap)  // different origins, custom geometry, an empty tree or no memory: one ray at a time
 	{
-		if (heap) context.free( heap, context.userdata );
 		for (uint32_t i = 0; i < 256; i++) Intersect( first[i] );
 		return;
 	}
 	detail::Packet256& P = *heap;
-	// setup
+	// setup; a ray that must miss (NaN, zero direction) stays inactive: tmax -1 fails every box test
 	P.ox = first[0].O.x, P.oy = first[0].O.y, P.oz = first[0].O.z, P.interval = true;
 	for (int a = 0; a < 3; a++) P.rmin[a] = detail::kMiss, P.rmax[a] = -detail::kMiss;
 	for (uint32_t i = 0; i < 256; i++)
 	{
 		const Ray& r = first[i];
-		P.rx[i] = r.rD.x, P.ry[i] = r.rD.y, P.rz[i] = r.rD.z, P.t[i] = r.hit.t, P.hit[i] = 0;
+		P.hit[i] = 0, P.valid[i] = detail::SetupQueryT<float>( r.O, r.D, r.rD, P.q[i] ) ? 1 : 0;
+		if (!P.valid[i])
+		{
+			P.q[i] = detail::RayQueryT<float>(), P.rx[i] = P.ry[i] = P.rz[i] = 1, P.t[i] = -1, P.sx[i] = P.sy[i] = 0;
+			continue;
+		}
+		P.rx[i] = r.rD.x, P.ry[i] = r.rD.y, P.rz[i] = r.rD.z, P.t[i] = r.hit.t;
 		P.sx[i] = P.q[i].sx, P.sy[i] = P.q[i].sy;
 		const float rd[3] = { r.rD.x, r.rD.y, r.rD.z };
 		for (int a = 0; a < 3; a++) P.rmin[a] = std::min( P.rmin[a], rd[a] ), P.rmax[a] = std::max( P.rmax[a], rd[a] );
@@ -4921,7 +5009,7 @@ void BVH::Intersect256Rays( Ray* first ) const
 	}
 	for (uint32_t g = 0; g < 32; g++)
 	{
-		bool same = true;
+		bool same = P.valid[g * 8] != 0;  // (an invalid ray's query is a copy: it never gets tested)
 		for (uint32_t l = 1; l < 8; l++) same = same && P.q[g * 8 + l].kx == P.q[g * 8].kx && P.q[g * 8 + l].ky == P.q[g * 8].ky;
 		P.uniformK[g] = same ? 1 : 0;  // kx, ky fix kz
 	}
@@ -4990,7 +5078,14 @@ bool BVH_SoA::Save( const char* fileName ) const
 
 bool BVH_SoA::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
 {
-	if (!bvh.Load( fileName, vertices, primCount )) { Fail( bvh.LastError() ); ConvertFrom( bvh ); return false; }
+	if (!bvh.Load( fileName, vertices, primCount ))
+	{
+		char why[sizeof( lastError )];
+		snprintf( why, sizeof( why ), "%s", bvh.LastError()[0] ? bvh.LastError() : "BVH_SoA::Load: BVH::Load failed" );
+		ConvertFrom( bvh );  // empty and usable
+		Fail( why );
+		return false;
+	}
 	return ConvertFrom( bvh );
 }
 
@@ -5549,8 +5644,10 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 		// chain. o * r is rounded outwards by one ulp (up for entries, down for exits), so the
 		// fused result never lies inside the exact one: boxes are only ever widened. With a zero
 		// direction component and the origin on a plane, entry and exit are then -ulp and +ulp.
+		// (2.4e-7 > 2^-22: two ulps, so the rounded sum still moves; 1e-30 for products of zero.)
 		const float on = ray.O[a] * r, of = ray.O[a] * ( r * 1.0000004f );
-		w.oNear[a] = WideOps<W>::Set( std::nextafter( on, kMiss ) ), w.oFar[a] = WideOps<W>::Set( std::nextafter( of, -kMiss ) );
+		w.oNear[a] = WideOps<W>::Set( on + ( std::fabs( on ) * 2.4e-7f + 1e-30f ) );
+		w.oFar[a] = WideOps<W>::Set( of - ( std::fabs( of ) * 2.4e-7f + 1e-30f ) );
 		if (!( std::fabs( on ) < 1e38f && std::fabs( of ) < 1e38f )) w.fma = false;
 	}
 	return true;

@@ -360,6 +360,7 @@ struct SystemResult
 	double nodes = NaN, bytes = NaN, sah = NaN, epo = NaN, rrs = NaN, rrsSteps = NaN, rrsTests = NaN;
 	double mrays[RAY_KINDS] = { NaN, NaN, NaN, NaN }, mraysMT[RAY_KINDS] = { NaN, NaN, NaN, NaN };
 	size_t rays[RAY_KINDS] = {}, mismatches[RAY_KINDS] = {}, primDiff[RAY_KINDS] = {};
+	size_t hits[RAY_KINDS] = {};           // closest hits, or occluded rays (shadow)
 	bool traced = false, valid = true;
 	std::vector<std::string> problems;     // validation failures and examples
 	// timing state
@@ -704,6 +705,7 @@ int RunScene( const std::string& spec, const Options& opt, unsigned threads, Sce
 			size_t bad = 0, examples = 0;
 			for (size_t i = 0; i < set.rays.size(); i++)
 			{
+				s.hits[set.kind] += occ ? t.Occluded( i ) : t.T( i ) < 1e30f;
 				bool differ;
 				char line[256] = {};
 				if (occ)
@@ -727,6 +729,7 @@ int RunScene( const std::string& spec, const Options& opt, unsigned threads, Sce
 				Fail( res, s, setName + ": " + std::to_string( bad ) + " of " + std::to_string( set.rays.size() ) + " rays disagree with Embree HIGH" );
 		}
 		sys[E_HIGH].rays[set.kind] += set.rays.size();
+		for (size_t i = 0; i < set.rays.size(); i++) sys[E_HIGH].hits[set.kind] += occ ? ref.Occluded( i ) : ref.T( i ) < 1e30f;
 	}
 
 	// ---- single-thread timing: best of --repeat passes, systems interleaved within each pass
@@ -839,8 +842,9 @@ void PrintScene( const SceneResult& r, const Options& opt, unsigned threads )
 		"nodes", "KiB", "SAH", "x", "EPO", "x", "RRS", "x" );
 	for (const SystemResult& s : r.systems)
 	{
+		const bool layout = s.kind == "layout";  // a conversion time: no ratio to a build
 		std::printf( "%-30s %s %s %s %s %s %s %s %s %s %s %s %s\n", s.name.c_str(), Fixed( s.buildMs[0], 2, 10 ).c_str(),
-			Fixed( BuildRatio( s.buildMs[0], eh.buildMs[0] ), 2, 6 ).c_str(), Fixed( s.buildMs[1], 2, 10 ).c_str(),
+			Fixed( layout ? NaN : BuildRatio( s.buildMs[0], eh.buildMs[0] ), 2, 6 ).c_str(), Fixed( s.buildMs[1], 2, 10 ).c_str(),
 			Fixed( BuildRatio( s.buildMs[1], eh.buildMs[1] ), 2, 6 ).c_str(), Fixed( s.nodes, 0, 9 ).c_str(),
 			Fixed( s.bytes / 1024, 0, 10 ).c_str(), Fixed( s.sah, 2, 8 ).c_str(), Fixed( s.sah / et.sah, 3, 6 ).c_str(),
 			Fixed( s.epo, 2, 8 ).c_str(), Fixed( s.epo / et.epo, 3, 6 ).c_str(), Fixed( s.rrs, 2, 8 ).c_str(),
@@ -849,7 +853,7 @@ void PrintScene( const SceneResult& r, const Options& opt, unsigned threads )
 	std::printf( "\ntraversal, 1 thread, MRays/s (best of %d; x = relative to Embree HIGH, > 1 faster); mismatches vs Embree HIGH\n", opt.repeat );
 	std::printf( "%-30s", "system" );
 	for (int k = 0; k < RAY_KINDS; k++) if (opt.rays[k]) std::printf( " %9s %6s", kRayKindName[k], "x" );
-	std::printf( "  %s\n", "mismatch (same t, other prim)" );
+	std::printf( "  %9s  %s\n", "hits", "mismatches (same t, other prim)" );
 	auto rateRow = [&]( const SystemResult& s, const double* v, const double* ref, const char* suffix )
 	{
 		std::printf( "%-30s", ( s.name + suffix ).c_str() );
@@ -860,10 +864,10 @@ void PrintScene( const SceneResult& r, const Options& opt, unsigned threads )
 	{
 		if (!s.traced) continue;
 		rateRow( s, s.mrays, eh.mrays, "" );
-		size_t bad = 0, rays = 0, pd = 0;
-		for (int k = 0; k < RAY_KINDS; k++) bad += s.mismatches[k], rays += s.rays[k], pd += s.primDiff[k];
-		if (&s == &eh) std::printf( "  (reference)\n" );
-		else std::printf( "  %zu of %zu (%zu)%s\n", bad, rays, pd, s.valid ? "" : "  INVALID" );
+		size_t bad = 0, rays = 0, pd = 0, hits = 0;
+		for (int k = 0; k < RAY_KINDS; k++) bad += s.mismatches[k], rays += s.rays[k], pd += s.primDiff[k], hits += s.hits[k];
+		if (&s == &eh) std::printf( "  %9zu  (reference, %zu rays)\n", hits, rays );
+		else std::printf( "  %9zu  %zu of %zu (%zu)%s\n", hits, bad, rays, pd, s.valid ? "" : "  INVALID" );
 	}
 	std::printf( "traversal, %u threads, MRays/s\n", threads );
 	for (const SystemResult& s : r.systems)
@@ -915,7 +919,8 @@ std::vector<Record> Records( const std::vector<SceneResult>& all, unsigned threa
 			{
 				if (!std::isnan( v ) && v < 1e29) out.push_back( { r.label, s.name, s.kind, metric, th, v, ratio } );
 			};
-			add( "build_ms", 1, s.buildMs[0], BuildRatio( s.buildMs[0], eh.buildMs[0] ) );
+			if (s.kind == "layout") add( "convert_ms", 1, s.buildMs[0], NaN );
+			else add( "build_ms", 1, s.buildMs[0], BuildRatio( s.buildMs[0], eh.buildMs[0] ) );
 			add( "build_ms", threads, s.buildMs[1], BuildRatio( s.buildMs[1], eh.buildMs[1] ) );
 			add( "nodes", 0, s.nodes, NaN );
 			add( "bytes", 0, s.bytes, NaN );
@@ -930,7 +935,11 @@ std::vector<Record> Records( const std::vector<SceneResult>& all, unsigned threa
 				add( m.c_str(), 1, s.mrays[k], RateRatio( s.mrays[k], eh.mrays[k] ) );
 				add( m.c_str(), threads, s.mraysMT[k], RateRatio( s.mraysMT[k], eh.mraysMT[k] ) );
 				if (s.traced && s.rays[k] > 0)
+				{
+					add( ( std::string( "rays_" ) + kRayKindName[k] ).c_str(), 0, (double)s.rays[k], NaN );
+					add( ( std::string( "hits_" ) + kRayKindName[k] ).c_str(), 0, (double)s.hits[k], NaN );
 					add( ( std::string( "mismatches_" ) + kRayKindName[k] ).c_str(), 0, (double)s.mismatches[k], NaN );
+				}
 			}
 		}
 	}
@@ -1005,8 +1014,8 @@ bool WriteMarkdown( const std::string& file, const std::vector<SceneResult>& all
 		get( "isa" ).c_str(), get( "hardware_threads" ).c_str(), get( "date" ).c_str(), get( "compiler" ).c_str(),
 		get( "build_type" ).c_str(), get( "cxx_flags" ).c_str(), get( "isa_flags" ).c_str(),
 		( "tinybvh " + get( "tinybvh" ) + ", Embree " + get( "embree" ) ).c_str(), get( "command" ).c_str() );
-	std::fprintf( f, "Build ms (x: speed relative to Embree HIGH); SAH, EPO, RRS (our formulas for every tree); "
-		"MRays/s on 1 thread (x: relative to Embree HIGH). Best of %d.\n", opt.repeat );
+	std::fprintf( f, "Build ms (x: speed relative to Embree HIGH; layouts: conversion ms from the Build tree); SAH, EPO, "
+		"RRS (the bench's formulas for every tree); MRays/s on 1 thread (x: relative to Embree HIGH). Best of %d.\n", opt.repeat );
 	for (const SceneResult& r : all)
 	{
 		const SystemResult& eh = EmbreeHigh( r );
@@ -1027,7 +1036,7 @@ bool WriteMarkdown( const std::string& file, const std::vector<SceneResult>& all
 		for (const SystemResult& s : r.systems)
 		{
 			std::fprintf( f, "| %s%s | %s | %s | %s | %s | %s |", s.name.c_str(), s.valid ? "" : " (INVALID)",
-				cell( s.buildMs[0], 1, BuildRatio( s.buildMs[0], eh.buildMs[0] ) ).c_str(),
+				cell( s.buildMs[0], 1, s.kind == "layout" ? NaN : BuildRatio( s.buildMs[0], eh.buildMs[0] ) ).c_str(),
 				cell( s.buildMs[1], 1, BuildRatio( s.buildMs[1], eh.buildMs[1] ) ).c_str(), cell( s.sah, 1, NaN ).c_str(),
 				cell( s.epo, 1, NaN ).c_str(), cell( s.rrs, 1, NaN ).c_str() );
 			for (int k = 0; k < RAY_KINDS; k++)

@@ -53,7 +53,7 @@ def main():
     if not scenes:
         print("plot.py: no records in", sys.argv[1])
         return 1
-    fig, axes = plt.subplots(len(scenes), 1, figsize=(13, 3.2 * len(scenes)), squeeze=False)
+    fig, axes = plt.subplots(len(scenes), 1, figsize=(14, 4.2 * len(scenes)), squeeze=False)
     for ax, scene in zip(axes[:, 0], scenes):
         sr = [r for r in rows if r["scene"] == scene and r["ratio"] is not None]
         systems = [s for s in dict.fromkeys(r["system"] for r in sr)
@@ -70,7 +70,7 @@ def main():
         ax.set_yscale("log")  # ratios: 0.5x and 2x equally far from 1
         ax.axhline(1.0, color="black", linewidth=0.8)
         ax.set_xticks(range(len(systems)))
-        ax.set_xticklabels(systems, fontsize=8)
+        ax.set_xticklabels([s.replace("tinybvh ", "") for s in systems], fontsize=8, rotation=30, ha="right")
         ax.set_ylabel("x Embree HIGH")
         ax.set_title(scene, fontsize=10)
         ax.grid(axis="y", alpha=0.3)

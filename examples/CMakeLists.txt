@@ -39,3 +39,12 @@ if(TINYBVH_HAVE_OPENCL)
   add_test(NAME example_gpu_minimal COMMAND gpu_minimal)
   set_tests_properties(example_gpu_minimal PROPERTIES LABELS "examples;kernels" SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
+if(TINYBVH_HAVE_OPENCL)
+  # Without any OpenCL driver (the ICD loader pointed at an empty vendor list) the example says so
+  # and exits 77 rather than crashing.
+  add_test(NAME example_gpu_minimal_no_device
+           COMMAND ${CMAKE_COMMAND} -E env OCL_ICD_VENDORS=${CMAKE_CURRENT_BINARY_DIR}/no_opencl_vendors
+                   ${CMAKE_COMMAND} "-DEXPECT_REGEX=skipped: no OpenCL device"
+                   -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake -- $<TARGET_FILE:gpu_minimal>)
+  set_tests_properties(example_gpu_minimal_no_device PROPERTIES LABELS "examples;kernels" TIMEOUT 60)
+endif()

@@ -53,6 +53,8 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
 endif()
 tbt_add_test(test_math test_math.cpp)
 tbt_add_test(test_oracle test_oracle.cpp)
+tbt_add_test(test_wide test_wide.cpp)
+tbt_add_test(test_builders test_builders.cpp)
 # BVH_SoA, BVH_Double (RayEx) and BVH::Intersect256Rays against the plain BVH and the oracle
 tbt_add_test(test_soa test_soa.cpp)
 tbt_add_test(test_double test_double.cpp)

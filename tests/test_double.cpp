@@ -168,7 +168,8 @@ TEST( DoubleCustom, FarAwaySpheresMatchBruteForce )
 	{
 		const double a = ( k % 47 ) / 47.0, b = ( k / 47 ) / 43.0;
 		const bvhdbl3 o( kFar - 0.01, kFar + a * 20 * kGap, kFar + b * 5 * kGap );
-		const bvhdbl3 d( 1, 0.01 * ( a - 0.5 ), 0.01 * ( b - 0.5 ) );
+		const bvhdbl3 c = Centre( (unsigned)( k * 7 ) % n );  // every other ray aims at a sphere
+		const bvhdbl3 d = k % 2 ? bvhdbl3( 1, 0.01 * ( a - 0.5 ), 0.01 * ( b - 0.5 ) ) : bvhdbl3( c.x - o.x, c.y - o.y, c.z - o.z );
 		RayEx r( o, d ), brute( o, d );
 		dbl.Intersect( r );
 		double best = 1e300;
@@ -181,7 +182,7 @@ TEST( DoubleCustom, FarAwaySpheresMatchBruteForce )
 		EXPECT_TRUE( dbl.IsOccluded( RayEx( o, d, best * 1.0001 ) ) ) << k;
 		EXPECT_FALSE( dbl.IsOccluded( RayEx( o, d, best * 0.9999 ) ) ) << k;
 	}
-	EXPECT_GT( hits, 200 );
+	EXPECT_GT( hits, 900 );
 	// without the callbacks every ray misses
 	BVH_Double bare;
 	bare.Build( FarBox, n );

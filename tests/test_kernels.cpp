@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <limits>
 #include <utility>
 
@@ -227,6 +228,59 @@ TEST( Kernels, DeepTree )
 	CheckKernels( "BVH_GPU", "deep", g2, oracle, rays, bvhHits, occT, tol );
 	CheckKernels( "BVH4_GPU", "deep", g4, oracle, rays, bvhHits, occT, tol );
 	CheckKernels( "CWBVH", "deep", g8, oracle, rays, bvhHits, occT, tol );
+}
+
+// Build errors name the file and line they are in: a kernel source with an error, and the #line
+// map of the shared blocks back into tiny_bvh.h.
+TEST( Kernels, BuildLogNamesFileAndLine )
+{
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	const std::string dir = ::testing::TempDir() + "tinybvh_bad_kernels";
+	ASSERT_EQ( std::system( ( "mkdir -p '" + dir + "'" ).c_str() ), 0 );
+	const std::string src = tinybvh_cl::KernelDir();
+	std::string prelude, kernels;
+	ASSERT_TRUE( tinybvh_cl::ReadFile( src + "/tinybvh_prelude.cl", prelude ) && tinybvh_cl::ReadFile( src + "/tinybvh_kernels.cl", kernels ) );
+	const size_t at = kernels.find( "hits[i] = hit;" );
+	ASSERT_NE( at, std::string::npos );
+	kernels.replace( at, 14, "hits[i] = oops;" );
+	size_t line = 1;
+	for (size_t i = 0; i < at; i++) line += kernels[i] == '\n';
+	{
+		std::ofstream( dir + "/tinybvh_prelude.cl" ) << prelude;
+		std::ofstream( dir + "/tinybvh_kernels.cl" ) << kernels;
+	}
+	const std::string header = tinybvh_cl::HeaderFile();
+	setenv( "TINYBVH_KERNELS", dir.c_str(), 1 ), setenv( "TINYBVH_HEADER", header.c_str(), 1 );
+	tinybvh_cl::Program bad;
+	EXPECT_FALSE( bad.Build( cl.dev ) );
+	const std::string where = "tinybvh_kernels.cl:" + std::to_string( line );
+	EXPECT_NE( bad.log.find( where ), std::string::npos ) << "expected '" << where << "' in:\n" << bad.log;
+	EXPECT_NE( bad.log.find( "oops" ), std::string::npos ) << bad.log;
+	setenv( "TINYBVH_KERNELS", ( dir + "/missing" ).c_str(), 1 );
+	EXPECT_FALSE( bad.Build( cl.dev ) );
+	EXPECT_NE( bad.log.find( "cannot read the kernels" ), std::string::npos ) << bad.log;
+	unsetenv( "TINYBVH_KERNELS" ), unsetenv( "TINYBVH_HEADER" );
+
+	// the #line of each shared block points at its first line in tiny_bvh.h
+	std::string source, why, text;
+	ASSERT_TRUE( tinybvh_cl::Program::Source( source, why ) ) << why;
+	ASSERT_TRUE( tinybvh_cl::ReadFile( header, text ) );
+	std::vector<std::string> lines( 1 );
+	for (char ch : text) if (ch == '\n') lines.emplace_back(); else lines.back() += ch;
+	int checked = 0;
+	for (size_t p = source.find( "#line " ); p != std::string::npos; p = source.find( "#line ", p + 1 ))
+	{
+		const size_t eol = source.find( '\n', p );
+		const std::string directive = source.substr( p, eol - p );
+		if (directive.find( "tiny_bvh.h" ) == std::string::npos) continue;
+		const int n = std::atoi( directive.c_str() + 6 );
+		const std::string next = source.substr( eol + 1, source.find( '\n', eol + 1 ) - eol - 1 );
+		ASSERT_GT( n, 0 );
+		EXPECT_EQ( lines[(size_t)n - 1], next ) << directive;
+		checked++;
+	}
+	EXPECT_EQ( checked, 2 );
 }
 
 // ---- throughput (only with TINYBVH_GPU_BENCH=1; no assertions on speed) ------------------------

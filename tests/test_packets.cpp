@@ -166,6 +166,26 @@ TEST_F( PacketOdd, PresetTmaxAxisParallelAndNaNRays )
 	EXPECT_GT( c.hits, 100u );
 }
 
+// The packet path takes its state from the context: counting allocations shows which path ran.
+struct Counter { int allocations = 0; };
+void* CountingMalloc( size_t size, void* user ) { ( (Counter*)user )->allocations++; return tinybvh::malloc64( size, nullptr ); }
+void CountingFree( void* p, void* ) { tinybvh::free64( p, nullptr ); }
+
+TEST_F( PacketOdd, CoherentPacketsTakeThePacketPath )
+{
+	Counter counter;
+	bvh.context.malloc = CountingMalloc, bvh.context.free = CountingFree, bvh.context.userdata = &counter;
+	Ray r[256];
+	for (int i = 0; i < 256; i++) r[i] = tile[i];
+	r[17] = Ray( eye, bvhvec3( 0, 0, 0 ) );  // an invalid ray does not force the single-ray path
+	bvh.Intersect256Rays( r );
+	EXPECT_EQ( counter.allocations, 1 );
+	for (int i = 0; i < 256; i++) r[i] = Ray( tile[i].O + bvhvec3( 0, i == 5 ? 1e-3f : 0.0f, 0 ), tile[i].D );
+	bvh.Intersect256Rays( r );
+	EXPECT_EQ( counter.allocations, 1 ) << "different origins: single rays, no packet state";
+	bvh.context = tinybvh::BVHContext();
+}
+
 TEST_F( PacketOdd, DifferentOriginsCustomGeometryAndEmptyTree )
 {
 	Compare c;

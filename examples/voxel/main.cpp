@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <string>
 
 #include "output.h"
@@ -43,6 +44,14 @@ void Usage()
 		"  --window         open a window (needs a display); --screenshot FILE saves its last frame\n"
 		"  --quiet          no progress bar\n"
 		"  --help\n" );
+}
+
+// CPU time of the whole process (all threads).
+double CpuSeconds()
+{
+	timespec ts{};
+	clock_gettime( CLOCK_PROCESS_CPUTIME_ID, &ts );
+	return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
 bool ToInt( const char* s, int& v, int lo, int hi )
@@ -148,14 +157,15 @@ int main( int argc, char** argv )
 	Renderer renderer( world, lighting, settings, noise );
 	const float aspect = (float)settings.width / settings.height;
 	uint64_t rays = 0, primary = 0;
-	double seconds = 0;
+	double seconds = 0, cpuSeconds = 0;
 	for (int f = 0; f < frames; f++)
 	{
 		const tbx::Camera cam = MakeCamera( CameraAt( path, frames > 1 ? f / (float)( frames - 1 ) : 0 ), aspect );
 		if (path.size() > 1 && settings.mode != Mode::REPROJECT) renderer.Reset();  // a moving camera restarts plain accumulation
 		tbx::Timer t;
+		const double cpu0 = CpuSeconds();
 		renderer.Frame( cam );
-		seconds += t.Seconds();
+		seconds += t.Seconds(), cpuSeconds += CpuSeconds() - cpu0;
 		rays += renderer.RaysLastFrame(), primary += renderer.PrimaryRaysLastFrame();
 		if (!quiet)
 		{
@@ -165,8 +175,9 @@ int main( int argc, char** argv )
 			if (f + 1 == frames) std::fprintf( stderr, "\n" );
 		}
 	}
-	std::printf( "voxel: %.3f s, %.1f Mrays/s (all rays: %llu), primary rays %.1f M/s\n", seconds, rays / seconds * 1e-6,
-		(unsigned long long)rays, primary / seconds * 1e-6 );
+	// per CPU-second as well: on a busy machine the wall clock also counts the time others had the cores
+	std::printf( "voxel: %.3f s, %.1f Mrays/s (all rays: %llu), primary rays %.1f M/s; per CPU-second: %.1f Mrays, %.1f M primary\n",
+		seconds, rays / seconds * 1e-6, (unsigned long long)rays, primary / seconds * 1e-6, rays / cpuSeconds * 1e-6, primary / cpuSeconds * 1e-6 );
 	if (!SaveImage( out, settings.width, settings.height, renderer.Result(), settings.mode != Mode::NORMALS, error ))
 	{
 		std::fprintf( stderr, "voxel: %s\n", error.c_str() );

@@ -75,6 +75,7 @@ CameraKey DefaultCamera( const std::string& scene, const World& world )
 	CameraKey k;
 	if (scene == "room") { k.eye = float3( 0.5f, 0.45f, -0.55f ), k.target = float3( 0.5f, 0.35f, 0.6f ), k.fov = 55; return k; }
 	if (scene == "pillars") { k.eye = float3( 0.5f, 0.35f, -0.3f ), k.target = float3( 0.5f, 0.2f, 0.7f ), k.fov = 55; return k; }
+	if (scene == "floating256") { k.eye = float3( 1.25f, 1.0f, 1.45f ), k.target = float3( 0.5f, 0.56f, 0.5f ), k.fov = 45; return k; }
 	if (scene == "viking") { k.eye = float3( 1.2f, 0.85f, 1.3f ), k.target = float3( 0.45f, 0.27f, 0.45f ), k.fov = 50; return k; }
 	// frame the filled cells
 	const uint32_t N = world.size;

@@ -11,6 +11,7 @@
 #include <zlib.h>
 
 #include "paths.h"
+#include "output.h"
 #include "render.h"
 
 using namespace voxel;
@@ -348,6 +349,33 @@ TEST( VoxelSampling, WhiteFurnaceConvergesToOne )
 	std::printf( "white furnace mean: %.5f\n", Mean( img ) );
 	EXPECT_NEAR( Mean( img ), 1.0, 0.01 );
 	for (const float3& c : img) ASSERT_TRUE( std::isfinite( c.x ) && c.x >= 0 );
+}
+
+TEST( VoxelSampling, HdrSkyDomeAndEmissiveVoxels )
+{
+	// a constant 0.5 sky dome from an EXR file lights the white furnace to 0.5
+	const std::string sky = TempPath( "sky.exr" );
+	std::string error;
+	ASSERT_TRUE( SaveImage( sky, 16, 8, std::vector<float3>( 16 * 8, float3( 0.5f ) ), false, error ) ) << error;
+	World w;
+	ASSERT_TRUE( MakeScene( "pillars", 32, w, error ) ) << error;
+	Lighting l = DefaultLighting( "furnace" );
+	ASSERT_TRUE( tbx::LoadImage( sky, l.hdr, &error ) ) << error;
+	Settings s;
+	s.mode = Mode::PT, s.width = 40, s.height = 25, s.spp = 16, s.noise = Noise::WHITE, s.maxDepth = 1000;
+	EXPECT_NEAR( Mean( Render( w, "pillars", s, 1, nullptr, &l ) ), 0.5, 0.01 );
+	// a wall of emissive voxels seen head-on radiates its colour times the emissive scale
+	World e;
+	e.size = 8, e.cells.assign( 512, 0 );
+	for (int y = 0; y < 8; y++) for (int x = 0; x < 8; x++) e.cells[x + y * 8 + 7 * 64] = Cell( 0x408000, EMISSIVE );
+	e.Update();
+	Renderer r( e, l, s, nullptr );
+	Sampler sm( Noise::WHITE, nullptr, 1, 0, 0, 0, 1 );
+	uint64_t rays = 0;
+	const float3 c = r.PathTrace( Ray( float3( 0.5f, 0.5f, -1 ), float3( 0, 0, 1 ) ), sm, rays );
+	EXPECT_NEAR( c.x, 0x40 / 255.0f * s.emissiveScale, 1e-5f );
+	EXPECT_NEAR( c.y, 0x80 / 255.0f * s.emissiveScale, 1e-5f );
+	EXPECT_EQ( c.z, 0.0f );
 }
 
 TEST( VoxelSampling, BlueNoiseAndStratificationBeatWhiteNoise )

@@ -24,9 +24,9 @@ inline uint32_t Cell( uint32_t rgb, uint32_t material = DIFFUSE ) { return ( rgb
 struct World : tbx::VoxelGrid
 {
 	std::vector<uint8_t> filled;  // bit (i & 7) of byte i >> 3: cells[i] != 0
-	std::vector<uint8_t> bricks;  // per brick (bx + by*B + bz*B*B, B = ceil(N / 8)): distance, at most kMaxSkip
+	std::vector<uint8_t> bricks;  // per brick (bx + by*B + bz*B*B, B = ceil(N / 8)): distance, capped at kMaxSkip
 	static constexpr int kMaxSkip = 16;
-	static constexpr int kBrickShift = 3;  // bricks of 4^3 cells (measured against 8^3: see the README)
+	static constexpr int kBrickShift = 3;  // bricks of 8^3 cells (4^3 measured no faster on viking)
 	/// Rebuilds filled and bricks from cells; call after changing cells.
 	void Update();
 };

@@ -1,0 +1,421 @@
+// test_wide.cpp - the wide layouts: MBVH<4>, MBVH<8> (collapsed trees, traced with the BVH's exact
+// tests) and BVH4_CPU, BVH8_CPU (SIMD nodes, float Moeller-Trumbore leaves). Every layout over every
+// builder on every shared scene is checked ray by ray against the plain BVH it was made from and
+// against the brute-force oracle; plus deep trees, NaN / zero / axis-parallel rays, tiny scenes whose
+// leaves have empty lanes, refit, optimize, save / load and custom geometry.
+//
+// Tolerance: MBVH must agree with the BVH on every ray (same box and triangle tests; on an exact tie
+// between two triangles the prim may differ, t may not). The CPU layouts use a float triangle test,
+// which may disagree on rays that graze a shared edge or vertex: such rays are counted, printed, and
+// bounded by kMaxDiffer (1e-4 of the rays, at least 2 per set).
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "shapes.h"
+#include "test_common.h"
+
+namespace
+{
+
+using tinybvh::bvhvec3;
+using tinybvh::bvhvec4;
+
+const double kMaxDiffer = 1e-4;
+
+size_t Allowed( size_t rays ) { return std::max<size_t>( 2, (size_t)( kMaxDiffer * (double)rays ) ); }
+
+struct Diff
+{
+	size_t rays = 0, hitMiss = 0, tDiff = 0, primDiff = 0, occDiff = 0;
+	std::string first;  // the first disagreement
+	size_t Bad() const { return hitMiss + tDiff + occDiff; }
+	std::string Summary() const
+	{
+		char s[200];
+		snprintf( s, sizeof( s ), "%zu rays: %zu hit/miss, %zu |dt| > tol, %zu occlusion differ (%zu other prim at the same t)",
+			rays, hitMiss, tDiff, occDiff, primDiff );
+		return s + ( first.empty() ? std::string() : "; first: " + first );
+	}
+};
+
+// A layout's answers against the reference (the plain BVH's) on the same rays.
+template <class Layout> Diff Compare( const Layout& layout, const std::vector<tbt::ORay>& rays, const std::vector<tbt::LibHit>& ref,
+	const std::vector<uint8_t>& refOcc, const std::vector<float>& occT, double tolT )
+{
+	Diff d;
+	d.rays = rays.size();
+	const std::vector<tbt::LibHit> got = tbt::TraceClosest( layout, rays );
+	const std::vector<uint8_t> occ = tbt::TraceOccluded( layout, rays, occT );
+	for (size_t i = 0; i < rays.size(); i++)
+	{
+		const tbt::LibHit &a = ref[i], &b = got[i];
+		bool bad = false;
+		if (a.hit != b.hit) d.hitMiss++, bad = true;
+		else if (a.hit && std::fabs( (double)a.t - b.t ) > tolT) d.tDiff++, bad = true;
+		else if (a.hit && a.prim != b.prim) d.primDiff++;
+		if (occ[i] != refOcc[i]) d.occDiff++, bad = true;
+		if (bad && d.first.empty())
+		{
+			char s[240];
+			const tbt::ORay& r = rays[i];
+			snprintf( s, sizeof( s ), "ray %zu O (%.9g %.9g %.9g) D (%.9g %.9g %.9g): BVH %d t %.9g prim %u occ %d, layout %d t %.9g prim %u occ %d",
+				i, r.o[0], r.o[1], r.o[2], r.d[0], r.d[1], r.d[2], a.hit, a.t, a.prim, refOcc[i], b.hit, b.t, b.prim, occ[i] );
+			d.first = s;
+		}
+	}
+	return d;
+}
+
+// The four wide layouts made from one BVH (bvh8's), each validated.
+struct WideSet
+{
+	tinybvh::BVH8_CPU b8;
+	tinybvh::BVH4_CPU b4;
+	tinybvh::MBVH<4> m4;
+	tinybvh::MBVH<8> m8;
+	::testing::AssertionResult Convert()
+	{
+		std::string why;
+		if (!b4.ConvertFrom( b8.bvh ) || !m4.ConvertFrom( b8.bvh ) || !m8.ConvertFrom( b8.bvh ))
+			return ::testing::AssertionFailure() << "ConvertFrom failed: " << b4.LastError() << m4.LastError() << m8.LastError();
+		if (!m4.Validate( &why ) || !m8.Validate( &why ) || !b8.mbvh.Validate( &why ) || !b4.mbvh.Validate( &why ))
+			return ::testing::AssertionFailure() << "an MBVH is invalid: " << why;
+		return ::testing::AssertionSuccess();
+	}
+};
+
+// Checks all four against bvh8's BVH on the rays; MBVH exactly, the CPU layouts within the bound.
+void CheckSet( const WideSet& s, const std::string& label, const std::vector<tbt::ORay>& rays, const std::vector<float>& occT,
+	double tolT, bool print = true )
+{
+	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( s.b8.bvh, rays );
+	const std::vector<uint8_t> refOcc = tbt::TraceOccluded( s.b8.bvh, rays, occT );
+	const Diff d4 = Compare( s.m4, rays, ref, refOcc, occT, tolT ), d8 = Compare( s.m8, rays, ref, refOcc, occT, tolT );
+	EXPECT_EQ( d4.Bad(), 0u ) << label << " MBVH<4>: " << d4.Summary();
+	EXPECT_EQ( d8.Bad(), 0u ) << label << " MBVH<8>: " << d8.Summary();
+	const Diff c4 = Compare( s.b4, rays, ref, refOcc, occT, tolT ), c8 = Compare( s.b8, rays, ref, refOcc, occT, tolT );
+	EXPECT_LE( c4.Bad(), Allowed( rays.size() ) ) << label << " BVH4_CPU: " << c4.Summary();
+	EXPECT_LE( c8.Bad(), Allowed( rays.size() ) ) << label << " BVH8_CPU: " << c8.Summary();
+	if (print)
+		printf( "  %-34s BVH4_CPU differs on %zu, BVH8_CPU on %zu of %zu rays (other prim at equal t: %zu, %zu)\n", label.c_str(), c4.Bad(),
+			c8.Bad(), rays.size(), c4.primDiff, c8.primDiff );
+}
+
+// ---- every layout x every builder x every shared scene ----------------------------------------------
+
+class WideScenes : public ::testing::TestWithParam<std::string>
+{
+};
+
+TEST_P( WideScenes, EveryBuilderMatchesBVHAndOracle )
+{
+	const std::string name = GetParam();
+	TBT_LOAD_SCENE( mesh, name );
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const tbt::Tolerance tol = tbt::ToleranceFor( bounds );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 30000 ), 4321 );
+	const tbt::TriangleOracle oracle( tbt::Floats( mesh.tris ), mesh.triCount );
+	std::vector<tbt::OHit> expected( rays.size() );
+	oracle.Closest( rays.data(), rays.size(), 1e30f, expected.data() );
+	const std::vector<float> occT = tbt::OcclusionDistances( expected, bounds.extent, 77 );
+	const bvhvec4* v = mesh.tris.data();
+	const uint32_t n = mesh.triCount;
+	struct Builder { const char* name; void ( *make )( tinybvh::BVH8_CPU&, const bvhvec4*, uint32_t ); };
+	const Builder builders[] = {
+		{ "Build", []( tinybvh::BVH8_CPU& l, const bvhvec4* p, uint32_t c ) { l.Build( p, c ); } },
+		{ "BuildHQ", []( tinybvh::BVH8_CPU& l, const bvhvec4* p, uint32_t c ) { l.BuildHQ( p, c ); } },
+		{ "BuildAVX", []( tinybvh::BVH8_CPU& l, const bvhvec4* p, uint32_t c ) { l.BuildAVX( p, c ); } },
+		{ "Build (full sweep)", []( tinybvh::BVH8_CPU& l, const bvhvec4* p, uint32_t c ) { l.bvh.useFullSweep = true; l.Build( p, c ); } },
+		{ "Build + Optimize", []( tinybvh::BVH8_CPU& l, const bvhvec4* p, uint32_t c ) { l.Build( p, c ); l.Optimize( 2 ); } },
+	};
+	for (const Builder& b : builders)
+	{
+		WideSet s;
+		b.make( s.b8, v, n );
+		ASSERT_TRUE( tbt::ValidBVH( s.b8.bvh, nullptr, s.b8.bvh.refittable ) ) << name << " " << b.name;  // BuildHQ: clipped leaves
+		ASSERT_TRUE( s.Convert() ) << name << " " << b.name;
+		const std::string label = name + " / " + b.name;
+		CheckSet( s, label, rays, occT, tol.tolT );
+		// and the fast layouts against the independent oracle (closest hit)
+		tbt::CheckReport r8, r4;
+		tbt::CheckClosest( oracle, rays, 1e30f, expected, tbt::TraceClosest( s.b8, rays ), tol, r8 );
+		tbt::CheckClosest( oracle, rays, 1e30f, expected, tbt::TraceClosest( s.b4, rays ), tol, r4 );
+		EXPECT_LE( r8.failures, Allowed( rays.size() ) ) << label << " BVH8_CPU vs oracle: " << r8.Summary();
+		EXPECT_LE( r4.failures, Allowed( rays.size() ) ) << label << " BVH4_CPU vs oracle: " << r4.Summary();
+	}
+}
+
+INSTANTIATE_TEST_SUITE_P( Scenes, WideScenes, ::testing::ValuesIn( tbt::SceneNames() ),
+	[]( const ::testing::TestParamInfo<std::string>& info ) { return info.param; } );
+
+// ---- structure ----------------------------------------------------------------------------------------
+
+TEST( Wide, CollapseFillsNodesAndKeepsEveryPrimitive )
+{
+	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
+	tinybvh::MBVH<8> m8;
+	m8.Build( mesh.tris.data(), mesh.triCount );
+	std::string why;
+	ASSERT_TRUE( m8.Validate( &why ) ) << why;
+	EXPECT_LT( m8.NodeCount() - m8.LeafCount(), ( m8.bvh.NodeCount() - m8.bvh.LeafCount() ) / 3 );  // 8-wide: far fewer interior nodes
+	EXPECT_EQ( m8.LeafCount(), m8.bvh.LeafCount() );                // leafPrims 0: the BVH's own leaves
+	EXPECT_GT( m8.SAHCost(), 0.0f );
+	tinybvh::BVH8_CPU b8;
+	b8.Build( mesh.tris.data(), mesh.triCount );
+	ASSERT_TRUE( b8.mbvh.Validate( &why ) ) << why;
+	EXPECT_LE( b8.mbvh.LeafCount(), m8.LeafCount() );  // small subtrees merged into one block
+	// every triangle in exactly one block lane; unused lanes have zero edges
+	std::vector<int> seen( mesh.triCount, 0 );
+	for (uint32_t i = 0; i < b8.usedBlocks; i++) for (int l = 0; l < 4; l++)
+	{
+		const auto& bl = b8.block[i];
+		const bool used = bl.e1[0][l] != 0 || bl.e1[1][l] != 0 || bl.e1[2][l] != 0 || bl.e2[0][l] != 0 || bl.e2[1][l] != 0 || bl.e2[2][l] != 0;
+		const uint32_t prim = bl.prim[l] & 0x7fffffffu;
+		if (used) { ASSERT_LT( prim, mesh.triCount ); seen[prim]++; }
+	}
+	for (uint32_t i = 0; i < mesh.triCount; i++) EXPECT_EQ( seen[i], 1 ) << "triangle " << i;
+	EXPECT_GT( b8.UsedBytes(), 0u );
+}
+
+// Triangles halving in size towards a corner: a tree at the depth limit.
+TEST( Wide, DeepTree )
+{
+	std::vector<bvhvec4> v;
+	float s = 1;
+	for (int i = 0; i < 120; i++, s *= 0.5f)
+		v.push_back( bvhvec4( s, 0, 0, 0 ) ), v.push_back( bvhvec4( s * 1.5f, 0, 0, 0 ) ), v.push_back( bvhvec4( s, s * 0.5f, s * 0.25f, 0 ) );
+	WideSet set;
+	set.b8.Build( v.data(), 120 );
+	ASSERT_TRUE( set.Convert() );
+	std::vector<tbt::ORay> rays;
+	std::vector<float> occT;
+	s = 1;
+	for (uint32_t i = 0; i < 120; i++, s *= 0.5f)  // straight at every triangle, from both sides, from its own scale
+	{
+		const bvhvec3 c = ( bvhvec3( v[i * 3] ) + bvhvec3( v[i * 3 + 1] ) + bvhvec3( v[i * 3 + 2] ) ) * ( 1.0f / 3 );
+		const bvhvec3 nrm = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( bvhvec3( v[i * 3 + 1] ) - bvhvec3( v[i * 3] ), bvhvec3( v[i * 3 + 2] ) - bvhvec3( v[i * 3] ) ) );
+		for (float side : { 1.0f, -1.0f })
+		{
+			const bvhvec3 o = c + nrm * ( side * s );
+			rays.push_back( tbt::MakeORay( o.x, o.y, o.z, -nrm.x * side, -nrm.y * side, -nrm.z * side ) );
+			occT.push_back( 1.5f * s );
+		}
+	}
+	CheckSet( set, "deep", rays, occT, 1e-9, false );
+	const std::vector<tbt::LibHit> got = tbt::TraceClosest( set.b8, rays );
+	size_t hits = 0;
+	for (const auto& h : got) hits += h.hit ? 1 : 0;
+	EXPECT_GT( hits, rays.size() * 9 / 10 );  // the small ones too: the deepest leaves are reached
+}
+
+// ---- odd rays -----------------------------------------------------------------------------------------
+
+TEST( Wide, NaNInfAndZeroDirectionRaysMiss )
+{
+	TBT_LOAD_SCENE( mesh, "teapot" );
+	WideSet s;
+	s.b8.Build( mesh.tris.data(), mesh.triCount );
+	ASSERT_TRUE( s.Convert() );
+	const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+	const bvhvec3 c = ( mesh.bmin + mesh.bmax ) * 0.5f;
+	std::vector<tinybvh::Ray> bad;
+	for (int k = 0; k < 6; k++)
+	{
+		tinybvh::Ray r( c - bvhvec3( 0, 0, 10 ), bvhvec3( 0, 0, 1 ) );
+		float* f = k < 3 ? &r.O.x : &r.D.x;
+		f[k % 3] = nan;
+		bad.push_back( r );
+		f[k % 3] = inf;
+		bad.push_back( r );
+	}
+	tinybvh::Ray zero( c - bvhvec3( 0, 0, 10 ), bvhvec3( 0, 0, 1 ) );
+	zero.D = bvhvec3( 0, 0, 0 );
+	bad.push_back( zero );
+	bad.push_back( tinybvh::Ray( c - bvhvec3( 0, 0, 10 ), bvhvec3( 0, 0, 0 ) ) );  // normalised: NaN
+	auto check = [&]( const auto& layout, const char* name ) {
+		for (size_t i = 0; i < bad.size(); i++)
+		{
+			tinybvh::Ray r = bad[i];
+			const float t0 = r.hit.t;
+			EXPECT_EQ( layout.Intersect( r ), 0 ) << name << " ray " << i;
+			EXPECT_EQ( r.hit.t, t0 ) << name << " ray " << i;
+			EXPECT_FALSE( layout.IsOccluded( bad[i] ) ) << name << " ray " << i;
+		}
+	};
+	check( s.b8, "BVH8_CPU" ), check( s.b4, "BVH4_CPU" ), check( s.m4, "MBVH<4>" ), check( s.m8, "MBVH<8>" );
+}
+
+// Axis-aligned rays on the planes of an axis-aligned mesh (a grid cube): zero direction components,
+// origins exactly on box planes, rays along faces and edges.
+TEST( Wide, AxisParallelRays )
+{
+	tbt::Shape cube = tbt::GridCube( 4 );
+	cube.Transform( 2.0f, -1.0f, -1.0f, -1.0f );  // [-1, 1]^3: grid lines at -1, -0.5, 0, 0.5, 1
+	const std::vector<float> f4 = cube.Flat4();
+	WideSet s;
+	s.b8.Build( (const bvhvec4*)f4.data(), cube.TriCount() );
+	ASSERT_TRUE( s.Convert() );
+	std::vector<tbt::ORay> rays;
+	const float coords[] = { -1.0f, -0.75f, -0.5f, 0.0f, 0.25f, 0.5f, 1.0f, 0.3f };
+	for (int axis = 0; axis < 3; axis++) for (float a : coords) for (float b : coords) for (float sign : { 1.0f, -1.0f })
+	{
+		float o[3], d[3] = { 0, 0, 0 };
+		o[axis] = -3 * sign, o[( axis + 1 ) % 3] = a, o[( axis + 2 ) % 3] = b, d[axis] = sign;
+		rays.push_back( tbt::MakeORay( o[0], o[1], o[2], d[0], d[1], d[2], false ) );
+		d[( axis + 1 ) % 3] = -0.0f;  // negative zero components too
+		rays.push_back( tbt::MakeORay( o[0], o[1], o[2], d[0], d[1], d[2], false ) );
+	}
+	const std::vector<float> occT( rays.size(), 10.0f );
+	// Rays along a face or an edge may legitimately differ between tests (a grazing hit): compare
+	// only against the bound, and require the many clean rays to hit.
+	CheckSet( s, "axis-parallel", rays, occT, 1e-5, false );
+	size_t hits = 0;
+	for (const auto& h : tbt::TraceClosest( s.b8, rays )) hits += h.hit ? 1 : 0;
+	EXPECT_GT( hits, rays.size() / 2 );
+}
+
+// ---- small scenes: empty lanes, padded blocks, single leaves -------------------------------------------
+
+TEST( Wide, TinyScenesNeverGiveFalseOrDuplicateHits )
+{
+	for (uint32_t count : { 0u, 1u, 2u, 3u, 4u, 5u, 7u, 9u, 17u })
+	{
+		tbt::Shape soup = tbt::RandomSoup( count, 0.8f, 100 + count );
+		const std::vector<float> f4 = soup.Flat4();
+		const bvhvec4* v = count ? (const bvhvec4*)f4.data() : nullptr;
+		WideSet s;
+		s.b8.Build( v, count );
+		ASSERT_TRUE( s.Convert() ) << count;
+		EXPECT_GE( s.b8.usedNodes, 1u ) << count;
+		// rays through the origin (where the unused lanes' zero triangles would be) and random ones
+		std::vector<tbt::ORay> rays;
+		for (int i = 0; i < 200; i++)
+		{
+			const float a = i * 0.37f, b = i * 0.11f;
+			rays.push_back( tbt::MakeORay( 3 * std::cos( a ) * std::cos( b ), 3 * std::sin( b ), 3 * std::sin( a ) * std::cos( b ),
+				-std::cos( a ) * std::cos( b ), -std::sin( b ), -std::sin( a ) * std::cos( b ) ) );
+			rays.push_back( tbt::MakeORay( 2.0f - i * 0.02f, 0.5f, -2, 0.1f * ( i % 7 ) - 0.3f, 0.05f * ( i % 5 ), 1 ) );
+		}
+		const std::vector<float> occT( rays.size(), 3.0f );
+		CheckSet( s, "soup " + std::to_string( count ), rays, occT, 1e-5, false );
+		if (count == 0)
+		{
+			for (const auto& h : tbt::TraceClosest( s.b8, rays )) EXPECT_FALSE( h.hit );
+		}
+		// closest hits are real: the oracle agrees
+		if (count > 0)
+		{
+			const tbt::TriangleOracle oracle( f4.data(), count );
+			std::vector<tbt::OHit> expected( rays.size() );
+			oracle.Closest( rays.data(), rays.size(), 1e30f, expected.data() );
+			tbt::CheckReport r;
+			tbt::CheckClosest( oracle, rays, 1e30f, expected, tbt::TraceClosest( s.b8, rays ), tbt::Tolerance{ 1e-5, 1e-6 }, r );
+			EXPECT_EQ( r.failures, 0u ) << "soup " << count << ": " << r.Summary();
+		}
+	}
+}
+
+// ---- maintenance and files ------------------------------------------------------------------------
+
+TEST( Wide, RefitFollowsMovedVertices )
+{
+	tbt::Shape sphere = tbt::Icosphere( 3 );
+	std::vector<float> f4 = sphere.Flat4();
+	const uint32_t n = sphere.TriCount();
+	tinybvh::BVH8_CPU b8;
+	tinybvh::BVH4_CPU b4;
+	b8.Build( (const bvhvec4*)f4.data(), n );
+	b4.Build( (const bvhvec4*)f4.data(), n );
+	for (size_t i = 0; i < f4.size(); i += 4) f4[i] = f4[i] * 1.7f + 0.3f, f4[i + 1] *= 0.6f;  // stretch and move
+	ASSERT_TRUE( b8.Refit() ) << b8.LastError();
+	ASSERT_TRUE( b4.Refit() ) << b4.LastError();
+	std::string why;
+	ASSERT_TRUE( b8.mbvh.Validate( &why ) ) << why;
+	ASSERT_TRUE( tbt::ValidBVH( b8.bvh ) );
+	tinybvh::BVH fresh;
+	fresh.Build( (const bvhvec4*)f4.data(), n );
+	std::vector<tbt::ORay> rays;
+	for (int i = 0; i < 2000; i++)
+	{
+		const float a = i * 0.61f, b = std::sin( i * 0.13f );
+		rays.push_back( tbt::MakeORay( 4 * std::cos( a ), 4 * b, 4 * std::sin( a ), -std::cos( a ) + 0.1f, -b, -std::sin( a ) ) );
+	}
+	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( fresh, rays );
+	const std::vector<float> occT( rays.size(), 4.0f );
+	const std::vector<uint8_t> refOcc = tbt::TraceOccluded( fresh, rays, occT );
+	EXPECT_LE( Compare( b8, rays, ref, refOcc, occT, 1e-5 ).Bad(), Allowed( rays.size() ) );
+	EXPECT_LE( Compare( b4, rays, ref, refOcc, occT, 1e-5 ).Bad(), Allowed( rays.size() ) );
+	EXPECT_EQ( Compare( b8.mbvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	EXPECT_EQ( Compare( b8.bvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	// a tree with clipped leaves (BuildHQ) refuses, and stays as it was
+	tinybvh::BVH8_CPU hq;
+	hq.BuildHQ( (const bvhvec4*)f4.data(), n );
+	if (!hq.bvh.refittable)
+	{
+		EXPECT_FALSE( hq.Refit() );
+		EXPECT_STRNE( hq.LastError(), "" );
+	}
+}
+
+TEST( Wide, OptimizeKeepsHitsAndDoesNotRaiseSAH )
+{
+	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
+	tinybvh::BVH8_CPU b8;
+	b8.Build( mesh.tris.data(), mesh.triCount );
+	const float before = b8.bvh.SAHCost();
+	ASSERT_TRUE( b8.Optimize( 3 ) ) << b8.LastError();
+	EXPECT_LE( b8.bvh.SAHCost(), before * 1.0001f );
+	std::string why;
+	ASSERT_TRUE( b8.mbvh.Validate( &why ) ) << why;
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, 5000, 55 );
+	const std::vector<float> occT( rays.size(), (float)bounds.extent * 0.3f );
+	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( b8.bvh, rays );
+	EXPECT_LE( Compare( b8, rays, ref, tbt::TraceOccluded( b8.bvh, rays, occT ), occT, tbt::ToleranceFor( bounds ).tolT ).Bad(), Allowed( rays.size() ) );
+}
+
+TEST( Wide, SaveAndLoad )
+{
+	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
+	const std::string file = ::testing::TempDir() + "tinybvh_test_wide.bvh";
+	tinybvh::BVH8_CPU b8;
+	b8.Build( mesh.tris.data(), mesh.triCount );
+	ASSERT_TRUE( b8.Save( file.c_str() ) ) << b8.LastError();
+	tinybvh::BVH8_CPU l8;
+	tinybvh::BVH4_CPU l4;
+	tinybvh::MBVH<8> lm;
+	ASSERT_TRUE( l8.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) ) << l8.LastError();
+	ASSERT_TRUE( l4.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) ) << l4.LastError();
+	ASSERT_TRUE( lm.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) ) << lm.LastError();
+	EXPECT_EQ( l8.usedNodes, b8.usedNodes );
+	EXPECT_EQ( l8.usedBlocks, b8.usedBlocks );
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, 3000, 66 );
+	std::string why;
+	EXPECT_TRUE( tbt::IdenticalHits( tbt::TraceClosest( b8, rays ), tbt::TraceClosest( l8, rays ), &why ) ) << why;
+	// other vertices: refused, and the layout is empty (every ray misses)
+	std::vector<bvhvec4> moved = mesh.tris;
+	moved[5].x += 0.5f;
+	EXPECT_FALSE( l8.Load( file.c_str(), moved.data(), mesh.triCount ) );
+	EXPECT_STRNE( l8.LastError(), "" );
+	for (const auto& h : tbt::TraceClosest( l8, rays )) EXPECT_FALSE( h.hit );
+	EXPECT_FALSE( l4.Load( ( file + ".missing" ).c_str(), mesh.tris.data(), mesh.triCount ) );
+	std::remove( file.c_str() );
+}
+
+TEST( Wide, CustomGeometryIsRefusedWithAMessage )
+{
+	tinybvh::BVH custom;
+	custom.Build( []( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ) { bmin = bvhvec3( (float)i ), bmax = bvhvec3( (float)i + 1 ); }, 10 );
+	tinybvh::BVH8_CPU b8;
+	EXPECT_FALSE( b8.ConvertFrom( custom ) );
+	EXPECT_STRNE( b8.LastError(), "" );
+	tinybvh::Ray r( bvhvec3( -1, 0.5f, 0.5f ), bvhvec3( 1, 0, 0 ) );
+	EXPECT_EQ( b8.Intersect( r ), 0 );  // nothing to trace: a miss, no crash
+	tinybvh::MBVH<4> m4;
+	EXPECT_TRUE( m4.ConvertFrom( custom ) );  // the MBVH itself is fine; its triangle queries miss
+	EXPECT_EQ( m4.Intersect( r ), 0 );
+}
+
+} // namespace
