@@ -61,7 +61,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
                             which bin this finely: there binning costs per primitive, not per bin, so
                             32 bins are nearly free and buy 1.5-5.5% SAH on the shared scenes. Set it
                             to BVHBINS to turn it off; TINYBVH_TOP_BINS_ABOVE moves the threshold.
-    HQBVHBINS        8      bins of the spatial-split builder (default for BVH::hqbvhbins)
+    HQBVHBINS        8      bins of the spatial-split builder (default for BVH::hqbvhbins); its object
+                            splits bin like Build (TINYBVH_TOP_BINS above TINYBVH_TOP_BINS_ABOVE)
     INST_IDX_BITS    32     ABI. 32: Intersection has a separate 'inst' field. Less: the instance index
                             sits in the top INST_IDX_BITS bits of 'prim'.
     NO_DOUBLE_PRECISION_SUPPORT   no bvhdbl3 / RayEx / IntersectionEx (a custom math lib then needs no
@@ -80,7 +81,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     Save/Load, independent of the library version), TINYBVH_MAX_DEPTH (64: no builder makes a deeper
     tree, so a 64-entry traversal stack never overflows), TINYBVH_IMPLEMENTATION_DONE (guards against
     a second copy of the implementation), the defaults of the macros above, and internal ones that
-    are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE, TINYBVH_AVX2 (and
+    are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE, TINYBVH_AVX2,
+    TINYBVH_INLINE (forced inlining of the hot triangle test, from [trav.common] on) (and
     TINYBVH_GPU_GLOBAL, only around the shared GPU traversal block of [trav.gpu]).
 
 ==== Behaviour on odd input (the contract the tests hold us to) ======================================
@@ -106,11 +108,19 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH::Build(verts, triCount) / (slice) / (verts, indices, triCount) / (slice, indices, triCount)
     BVH::Build(getAABB, count)       custom geometry; then set customIntersect / customIsOccluded
     BVH::BuildQuick(verts, triCount) midpoint splits: fastest build, lower quality
+    BVH::BuildAVX(...)               the four Build overloads: Build's algorithm, AVX2 binning (16-byte aligned vertices)
+    BVH::BuildHQ(...)                the four Build overloads: SBVH spatial splits; set hqbvhbins, hqHalfBins, hqSlack
+    BVH::useFullSweep = true         Build then uses the exact full-sweep SAH (the quality baseline; slower)
+    BVH::refittable                  false after BuildHQ (leaves hold clipped triangle parts)
     BVH::Intersect(ray)              closest hit into ray.hit; returns the number of nodes visited
     BVH::IsOccluded(ray)             any hit with 0 < t < ray.hit.t
     BVH::Intersect256Rays(rays)      256 rays, one origin, (py*4+px)*16 + sy*4+sx order: packet traversal
     BVH_SoA::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Refit / Optimize / Save / Load
     BVH_Double::Build(dbl3 verts, n) / Build(getAABB dbl, n) / Intersect(RayEx) / IsOccluded(RayEx) / Validate
+    MBVH<4|8>::Build / BuildHQ / BuildAVX / ConvertFrom(bvh, leafPrims) / Intersect / IsOccluded / Refit /
+        Save / Load / SAHCost / NodeCount / LeafCount / Validate: the collapsed wide tree, exact tests
+    BVH4_CPU / BVH8_CPU::Build / BuildHQ / BuildAVX / ConvertFrom(bvh or MBVH) / Intersect / IsOccluded /
+        Refit / Optimize / Save / Load / UsedBytes; members mbvh, bvh: SSE / AVX wide traversal
     BVH_GPU / BVH4_GPU / BVH8_CWBVH::Build / BuildHQ / BuildAVX / ConvertFrom(bvh or MBVH) / Intersect /
         IsOccluded (CPU reference of the OpenCL kernels in kernels/; same code); BVH8_CWBVH::Save / Load
     BVH::SAHCost(node)  NodeCount()  LeafCount()  PrimCount(node)  Validate(&why)
@@ -534,10 +544,11 @@ public:
 	/// Midpoint splits on the longest centroid axis: the fastest build, for short-lived trees.
 	void BuildQuick( const bvhvec4* vertices, uint32_t primCount );
 	void BuildQuick( const bvhvec4slice& vertices );
-	/// Build with AVX2 binning over 32-byte fragment records ([build.avx]): the same tree as Build
-	/// (same bins, same splits), faster. Vertices must be 16-byte aligned with a stride that is a
-	/// multiple of 16; otherwise it fails (LastError) and leaves an empty tree. Compiled without AVX2
-	/// (no __AVX2__, or TINYBVH_NO_SIMD) it is Build, after the same alignment check.
+	/// Build's algorithm with AVX2 binning over 32-byte fragment records ([build.avx]): the same bins
+	/// and tree quality (costs equal up to rounding), faster. Vertices must be 16-byte aligned with a
+	/// stride that is a multiple of 16; otherwise it fails (LastError) and leaves an empty tree.
+	/// Compiled without AVX2 (no __AVX2__, or TINYBVH_NO_SIMD) it gives Build's tree exactly, after the
+	/// same alignment check. Multithreaded like Build, the same tree for every thread count.
 	void BuildAVX( const bvhvec4* vertices, uint32_t primCount );
 	void BuildAVX( const bvhvec4slice& vertices );
 #ifndef NO_INDEXED_GEOMETRY
@@ -1499,8 +1510,8 @@ struct Split
 	uint32_t bins = 2;    // bins on that axis
 	float smin = 0, scale = 0;
 	bool median = false;  // split at the object median instead (depth limit)
-	bool bounds = false;  // BuildAVX: the children's boxes and centroid bounds below are known (from the bins)
-	Box4 lbox, rbox, lcent, rcent;
+	bool bounds = false;  // BuildAVX: the children's boxes are known (from the bins)
+	Box4 lbox, rbox;
 };
 
 inline int LongestAxis( const Box4& b )
@@ -1917,13 +1928,18 @@ void BVH::BuildQuick( const bvhvec4slice& vertices )
 }
 
 // ==== [build.avx] ==================================================================================
-// BuildAVX: Build's tree (the same bins, the same SAH sweep, the same split test), built faster.
-// Build reaches each fragment through primIdx, so after the first few partitions every fragment
-// read is a random access; here the 32-byte fragments themselves are partitioned ('records'), so
-// binning and partitioning stream through memory in order. With AVX2 a bin holds its box in one
-// 8-float register as [-min.xyz, 0, max.xyz, 0]: growing it is a single max, and the three bin
-// indices of a record come from one 4-wide convert. The vertices are read with aligned 16-byte loads,
-// hence the alignment rule. Without AVX2 the same record builder runs with the SSE/scalar helpers.
+// BuildAVX: Build's algorithm (the same bins, the same SAH costs up to rounding, the same split
+// test; the same tree quality, measured on every shared scene by tests/test_builders.cpp), built
+// faster. Build reaches each fragment through primIdx, so after the first few partitions every
+// fragment read is a random access; here the 32-byte fragments themselves are partitioned
+// ('records'), so binning and partitioning stream through memory in order. Records of even-depth
+// nodes live in one buffer and of odd-depth nodes in a second: a partition copies across without
+// branches. With AVX2 a bin holds its box in one 8-float register as [-min.xyz, 0, max.xyz, 0]:
+// growing it is a single max, the three bin indices of a record come from one 4-wide convert, the
+// children's boxes come from the bins and the SAH sweep evaluates eight split planes at once. The
+// vertices are read with aligned 16-byte loads, hence the alignment rule. Without AVX2 (no __AVX2__,
+// or TINYBVH_NO_SIMD) the same record builder runs with the SSE/scalar helpers and gives Build's
+// tree exactly. The same tree for every thread count, like Build.
 
 #if TINYBVH_SSE && defined( __AVX2__ )
 #define TINYBVH_AVX2 1
@@ -1934,21 +1950,20 @@ void BVH::BuildQuick( const bvhvec4slice& vertices )
 namespace detail {
 
 #if TINYBVH_AVX2
-// BuildAVX's bins: per axis and bin the box and the bounds of the centroid sums, each in one register
-// as [-min.xyz, 0, max.xyz, 0]. The children's bounds then come from the bins, exactly (min and max
-// round nothing), so the partition only moves records.
+// BuildAVX's bins: per axis and bin the box in one register as [-min.xyz, 0, max.xyz, 0]. The
+// children's boxes then come from the bins, exactly (min and max round nothing); their centroid
+// bounds are gathered by the partition, which touches every record anyway.
 template <uint32_t BINS> struct AVXBins
 {
-	__m256 box[3][BINS], cent[3][BINS];
+	__m256 box[3][BINS];
 	uint32_t count[3][BINS];
 	AVXBins()
 	{
-		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++) box[a][b] = cent[a][b] = _mm256_set1_ps( -1e30f ), count[a][b] = 0;
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++) box[a][b] = _mm256_set1_ps( -1e30f ), count[a][b] = 0;
 	}
 	void Merge( const AVXBins& o )
 	{
-		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++)
-			box[a][b] = _mm256_max_ps( box[a][b], o.box[a][b] ), cent[a][b] = _mm256_max_ps( cent[a][b], o.cent[a][b] ), count[a][b] += o.count[a][b];
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++) box[a][b] = _mm256_max_ps( box[a][b], o.box[a][b] ), count[a][b] += o.count[a][b];
 	}
 	static Box4 ToBox4( __m256 m )
 	{
@@ -1993,11 +2008,11 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 			const __m256 r = _mm256_and_ps( _mm256_loadu_ps( &f.bmin.x ), keep );
 			const __m128 c = _mm_add_ps( _mm256_castps256_ps128( r ), _mm256_extractf128_ps( r, 1 ) );
 			const __m128i bi = _mm_min_epi32( _mm_cvttps_epi32( _mm_mul_ps( _mm_sub_ps( c, vmin ), vscale ) ), maxBin );
-			const __m256 v = _mm256_xor_ps( r, flipMin ), vc = _mm256_insertf128_ps( _mm256_castps128_ps256( _mm_xor_ps( c, _mm_set1_ps( -0.0f ) ) ), c, 1 );
+			const __m256 v = _mm256_xor_ps( r, flipMin );
 			const uint32_t b0 = (uint32_t)_mm_cvtsi128_si32( bi ), b1 = (uint32_t)_mm_extract_epi32( bi, 1 ), b2 = (uint32_t)_mm_extract_epi32( bi, 2 );
-			B.box[0][b0] = _mm256_max_ps( B.box[0][b0], v ), B.cent[0][b0] = _mm256_max_ps( B.cent[0][b0], vc ), B.count[0][b0]++;
-			B.box[1][b1] = _mm256_max_ps( B.box[1][b1], v ), B.cent[1][b1] = _mm256_max_ps( B.cent[1][b1], vc ), B.count[1][b1]++;
-			B.box[2][b2] = _mm256_max_ps( B.box[2][b2], v ), B.cent[2][b2] = _mm256_max_ps( B.cent[2][b2], vc ), B.count[2][b2]++;
+			B.box[0][b0] = _mm256_max_ps( B.box[0][b0], v ), B.count[0][b0]++;
+			B.box[1][b1] = _mm256_max_ps( B.box[1][b1], v ), B.count[1][b1]++;
+			B.box[2][b2] = _mm256_max_ps( B.box[2][b2], v ), B.count[2][b2]++;
 		};
 		if (count < 512) { for (uint32_t i = 0; i < count; i++) bin( out, rec[i] ); return; }
 		// Big ranges: a second set for the odd records. Neighbours often share a bin, and with one
@@ -2019,11 +2034,15 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, f4_set( 1.0f / maxExt ) );
 	float bestCost = cint * (float)t.count * area;  // cost of a leaf
 	enum { PADDED = ( BINS + 7 ) & ~7u };
+	// Lane j of group g evaluates the split before bin b = g + j + 1: left L[b - 1], right R[b]; the
+	// arrays run 8 past PADDED so the right-hand loads stay inside, with counts 0 (never chosen).
 	__m256 L[PADDED], R[PADDED];
-	float areaL[PADDED], areaR[PADDED];
-	uint32_t nL[PADDED], nR[PADDED];
+	float areaL[PADDED], areaR[PADDED + 8];
+	uint32_t nL[PADDED], nR[PADDED + 8];
 	const __m256 empty = _mm256_set1_ps( -1e30f );
-	for (uint32_t b = BINS; b < PADDED; b++) L[b] = R[b] = empty;
+	for (uint32_t b = BINS; b < PADDED; b++) L[b] = R[b] = empty, nL[b] = 0;
+	for (uint32_t b = BINS; b < PADDED + 8; b++) nR[b] = 0, areaR[b] = 0;
+	const __m256 base = _mm256_set1_ps( ctrav * area ), vint = _mm256_set1_ps( cint ), none = _mm256_set1_ps( 1e30f );
 	for (int a = 0; a < 3; a++) if (scale[a] > 0)
 	{
 		__m256 acc = empty;
@@ -2032,20 +2051,27 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 		acc = empty, n = 0;
 		for (uint32_t b = BINS; b-- > 0;) acc = R[b] = _mm256_max_ps( acc, packed.box[a][b] ), nR[b] = n += packed.count[a][b];
 		for (uint32_t g = 0; g < PADDED; g += 8) PackedAreas8( L + g, inv8, areaL + g ), PackedAreas8( R + g, inv8, areaR + g );
-		for (uint32_t b = 1; b < BINS; b++)
+		for (uint32_t g = 0; g < PADDED; g += 8)
 		{
-			if (nL[b - 1] == 0 || nR[b] == 0) continue;
-			const float cost = ctrav * area + cint * ( areaL[b - 1] * (float)nL[b - 1] + areaR[b] * (float)nR[b] );
-			if (cost < bestCost) bestCost = cost, s.axis = a, s.bin = b, s.smin = smin[a], s.scale = scale[a], s.lbox = AVXBins<BINS>::ToBox4( L[b - 1] ), s.rbox = AVXBins<BINS>::ToBox4( R[b] );
+			const __m256i cl = _mm256_loadu_si256( (const __m256i*)( nL + g ) ), cr = _mm256_loadu_si256( (const __m256i*)( nR + g + 1 ) );
+			const __m256 sum = _mm256_add_ps( _mm256_mul_ps( _mm256_loadu_ps( areaL + g ), _mm256_cvtepi32_ps( cl ) ),
+				_mm256_mul_ps( _mm256_loadu_ps( areaR + g + 1 ), _mm256_cvtepi32_ps( cr ) ) );
+			const __m256i bad = _mm256_or_si256( _mm256_cmpeq_epi32( cl, _mm256_setzero_si256() ), _mm256_cmpeq_epi32( cr, _mm256_setzero_si256() ) );
+			const __m256 cost = _mm256_blendv_ps( _mm256_add_ps( base, _mm256_mul_ps( vint, sum ) ), none, _mm256_castsi256_ps( bad ) );
+			// lowest cost of the group, and its first lane
+			__m256 m = _mm256_min_ps( cost, _mm256_permute_ps( cost, _MM_SHUFFLE( 2, 3, 0, 1 ) ) );
+			m = _mm256_min_ps( m, _mm256_permute_ps( m, _MM_SHUFFLE( 1, 0, 3, 2 ) ) );
+			m = _mm256_min_ps( m, _mm256_permute2f128_ps( m, m, 1 ) );
+			const float c = _mm256_cvtss_f32( m );
+			if (!( c < bestCost )) continue;
+			const int lanes = _mm256_movemask_ps( _mm256_cmp_ps( cost, m, _CMP_EQ_OQ ) );
+			uint32_t b = g + 1;
+			while (!( lanes >> ( b - g - 1 ) & 1 )) b++;
+			bestCost = c, s.axis = a, s.bin = b, s.smin = smin[a], s.scale = scale[a];
+			s.lbox = AVXBins<BINS>::ToBox4( L[b - 1] ), s.rbox = AVXBins<BINS>::ToBox4( R[b] );
 		}
 	}
-	if (s.axis >= 0)
-	{
-		__m256 lc = empty, rc = empty;
-		for (uint32_t b = 0; b < BINS; b++)
-			if (b < s.bin) lc = _mm256_max_ps( lc, packed.cent[s.axis][b] ); else rc = _mm256_max_ps( rc, packed.cent[s.axis][b] );
-		s.lcent = AVXBins<BINS>::ToBox4( lc ), s.rcent = AVXBins<BINS>::ToBox4( rc ), s.bounds = true;
-	}
+	s.bounds = s.axis >= 0;
 	return s;
 #else
 	Bins<BINS> bins;
@@ -2091,6 +2117,28 @@ inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& 
 	else
 	{
 		uint32_t l = 0, r = t.count - 1;
+#if TINYBVH_AVX2
+		if (s.bounds)  // boxes from the bins; centroid bounds here, as [-c, c] with masked maxima
+		{
+			const __m256 keep = _mm256_castsi256_ps( _mm256_setr_epi32( -1, -1, -1, 0, -1, -1, -1, 0 ) );
+			const __m256 flipMin = _mm256_setr_ps( -0.0f, -0.0f, -0.0f, 0, 0, 0, 0, 0 ), empty = _mm256_set1_ps( -1e30f );
+			__m256 lc = empty, rc = empty;
+			for (uint32_t i = 0; i < t.count; i++)
+			{
+				const BVH::Fragment& f = src[i];
+				const uint32_t left = BinOf( f.bmin[a] + f.bmax[a], s.smin, s.scale, s.bins ) < s.bin ? 1 : 0;
+				const __m256 v = _mm256_and_ps( _mm256_loadu_ps( &f.bmin.x ), keep );
+				const __m256 c = _mm256_add_ps( v, _mm256_permute2f128_ps( v, v, 1 ) );  // the sum in both halves
+				const __m256 vc = _mm256_xor_ps( c, flipMin );
+				const __m256 mask = _mm256_castsi256_ps( _mm256_set1_epi32( -(int)left ) );
+				lc = _mm256_max_ps( lc, _mm256_blendv_ps( empty, vc, mask ) ), rc = _mm256_max_ps( rc, _mm256_blendv_ps( vc, empty, mask ) );
+				rec[l] = f, rec[r] = f;
+				l += left, r -= 1 - left;
+			}
+			lbox = s.lbox, rbox = s.rbox, lcent = AVXBins<4>::ToBox4( lc ), rcent = AVXBins<4>::ToBox4( rc );
+			return l;
+		}
+#endif
 		for (uint32_t i = 0; i < t.count; i++)
 		{
 			const BVH::Fragment& f = src[i];
@@ -2099,11 +2147,6 @@ inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& 
 			l += left, r -= 1 - left;
 		}
 		leftCount = l;
-		if (s.bounds)
-		{
-			lbox = s.lbox, rbox = s.rbox, lcent = s.lcent, rcent = s.rcent;
-			return leftCount;
-		}
 	}
 	for (uint32_t i = 0; i < t.count; i++)
 	{
@@ -2383,8 +2426,13 @@ inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
 // references, all in one array allocated up front. Ranges are disjoint, so the scheduler of
 // [build.binned] builds subtrees on all threads; node pairs come from an atomic counter and the final
 // depth-first pack (plus the leaf compaction below) gives the same tree for every thread count.
-// hqbvhbins sets the bins of both split kinds (2..128); hqHalfBins gives odd levels one bin more (the
-// "half bin counts" of the BVH-quality article). Beyond depth 32 the object median is used, as in Build.
+// hqbvhbins sets the spatial bins (2..128) and the object bins, which are raised to TINYBVH_TOP_BINS in
+// nodes of more than TINYBVH_TOP_BINS_ABOVE references, as in Build (spatial bins stay: each costs
+// clipping work per straddling reference; 32 spatial bins at the top measured 0.2% lower SAH at 1.5x
+// the build time on samurai_monastry). hqHalfBins gives odd levels one bin more (the "half bin
+// counts" of the BVH-quality article). Beyond depth 32 the object median is used, as in Build.
+// Measured (samurai_monastry, 1 thread, C_INT = C_TRAV = 1): SAH 26.28 with 1.25x references, vs
+// 26.29 / 1.28x for Embree's rtcBuildBVH HIGH with spatial splits, in about half its build time.
 
 namespace detail {
 
@@ -2757,7 +2805,7 @@ namespace detail {
 struct Maintenance
 {
 	// [refit]
-	template <int MODE> static bool RefitPass( BVH& bvh, uint32_t& interior, bool& usable, uint32_t& badNode );
+	template <int MODE, bool WIDE> static bool RefitPass( BVH& bvh, uint32_t& interior, bool& usable, uint32_t& badNode );
 	static bool Refit( BVH& bvh );
 	// [optimize]
 	static bool Adopt( BVH& bvh, BVH::BVHNode* nodes, uint32_t used, uint32_t* prims, uint32_t refs, uint32_t cap );
@@ -2769,12 +2817,12 @@ struct Maintenance
 	static bool Load( BVH& bvh, const char* fileName, const BuildInput& in );
 };
 
-// Vertex i of a slice as an f4 (w undefined): one 16-byte load when the stride allows it (a stride
-// below 16 could make that load run past the last vertex).
-inline f4 LoadVertex( const bvhvec4slice& v, uint32_t i )
+// Vertex i of a slice as an f4 (w undefined): one 16-byte load when the stride allows it (WIDE: a
+// stride below 16 could make that load run past the last vertex).
+template <bool WIDE> inline f4 LoadVertex( const bvhvec4slice& v, uint32_t i )
 {
 	const float* p = (const float*)( v.data + (size_t)v.stride * i );
-	return v.stride >= 16 ? f4_load( p ) : f4_load4( p[0], p[1], p[2], 0 );
+	return WIDE ? f4_load( p ) : f4_load4( p[0], p[1], p[2], 0 );
 }
 
 inline void StoreBox( BVH::BVHNode& n, f4 lo, f4 hi )
@@ -2784,16 +2832,15 @@ inline void StoreBox( BVH::BVHNode& n, f4 lo, f4 hi )
 	n.aabbMin = bvhvec3( a[0], a[1], a[2] ), n.aabbMax = bvhvec3( b[0], b[1], b[2] );
 }
 
-// MODE 0: triangles, 1: indexed triangles, 2: custom geometry. Fills interior (the count) and usable
+// MODE 0: triangles, 1: indexed triangles, 2: custom geometry; WIDE: vertex stride >= 16. Fills interior (the count) and usable
 // (false if a primitive in the tree is now unusable); false at the first node that breaks the
 // parent-before-child order or indexes outside the arrays (badNode).
-template <int MODE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& interior, bool& usable, uint32_t& badNode )
+template <int MODE, bool WIDE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& interior, bool& usable, uint32_t& badNode )
 {
 	BuildInput in;  // the slow path: one primitive at a time, the build's own rules
 	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
 	const uint32_t used = bvh.usedNodes, vertexCount = bvh.verts.count, tris = bvh.triCount, refs = bvh.idxCount;
 	BVH::BVHNode* nodes = bvh.bvhNode;
-	const f4 zero = f4_set( 0 );
 	for (uint32_t i = used; i-- > 0;)
 	{
 		if (i == 1) continue;  // the unused slot
@@ -2811,9 +2858,9 @@ template <int MODE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& interior, b
 		if ((uint64_t)n.leftFirst + n.triCount > refs) { badNode = i; return false; }
 		const uint32_t* prim = bvh.primIdx + n.leftFirst;
 		bool fast = MODE != 2;
-		if (MODE != 2)  // leaf of triangles: min/max over the vertices; poison collects NaN and inf
+		if (MODE != 2)  // leaf of triangles: min/max over the vertices; the sum catches NaN and inf
 		{
-			f4 poison = zero;
+			f4 poison = f4_set( 0 );
 			for (uint32_t k = 0; k < n.triCount; k++)
 			{
 				const uint32_t p = prim[k];
@@ -2824,13 +2871,13 @@ template <int MODE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& interior, b
 					i0 = bvh.vertIdx[i0], i1 = bvh.vertIdx[i1], i2 = bvh.vertIdx[i2];
 					if (i0 >= vertexCount || i1 >= vertexCount || i2 >= vertexCount) { fast = false; break; }
 				}
-				const f4 v0 = LoadVertex( bvh.verts, i0 ), v1 = LoadVertex( bvh.verts, i1 ), v2 = LoadVertex( bvh.verts, i2 );
+				const f4 v0 = LoadVertex<WIDE>( bvh.verts, i0 ), v1 = LoadVertex<WIDE>( bvh.verts, i1 ), v2 = LoadVertex<WIDE>( bvh.verts, i2 );
 				lo = f4_min( f4_min( lo, v0 ), f4_min( v1, v2 ) ), hi = f4_max( f4_max( hi, v0 ), f4_max( v1, v2 ) );
-				poison = f4_add( poison, f4_add( f4_mul( v0, zero ), f4_add( f4_mul( v1, zero ), f4_mul( v2, zero ) ) ) );
+				poison = f4_add( poison, f4_add( v0, f4_add( v1, v2 ) ) );  // min/max may drop a NaN; a sum never does
 			}
 			float q[4], a[4], b[4];
-			f4_store( q, poison ), f4_store( a, lo ), f4_store( b, hi );
-			for (int k = 0; k < 3 && fast; k++)
+			f4_store( q, f4_sub( poison, poison ) ), f4_store( a, lo ), f4_store( b, hi );
+			for (int k = 0; k < 3 && fast; k++)  // q: 0 unless the sum went NaN or inf (huge values: the slow path decides)
 				fast = q[k] == 0 && a[k] >= -1e37f && b[k] <= 1e37f;
 		}
 		if (!fast)  // custom geometry, or a primitive to leave out: the build's rules, one by one
@@ -2860,10 +2907,10 @@ bool Maintenance::Refit( BVH& bvh )
 	uint32_t interior = 0, badNode = 0;
 	bool usable = true, ordered;
 #ifndef NO_CUSTOM_GEOMETRY
-	if (bvh.customGetAABB) ordered = RefitPass<2>( bvh, interior, usable, badNode ); else
+	if (bvh.customGetAABB) ordered = RefitPass<2, false>( bvh, interior, usable, badNode ); else
 #endif
-	if (bvh.vertIdx) ordered = RefitPass<1>( bvh, interior, usable, badNode );
-	else ordered = RefitPass<0>( bvh, interior, usable, badNode );
+	if (bvh.verts.stride >= 16) ordered = bvh.vertIdx ? RefitPass<1, true>( bvh, interior, usable, badNode ) : RefitPass<0, true>( bvh, interior, usable, badNode );
+	else ordered = bvh.vertIdx ? RefitPass<1, false>( bvh, interior, usable, badNode ) : RefitPass<0, false>( bvh, interior, usable, badNode );
 	char msg[160];
 	if (!ordered)
 	{
@@ -2901,6 +2948,7 @@ bool BVH::Refit() { return detail::Maintenance::Refit( *this ); }
 namespace detail {
 
 static const uint32_t kNoNode = 0xffffffffu;
+static const bvhvec3 kEmptyMin( 1e30f, 1e30f, 1e30f ), kEmptyMax( -1e30f, -1e30f, -1e30f );  // an empty box
 
 // Fragments as a build makes them, from the primitives as they are now.
 inline void PrimitiveFragments( const BuildInput& in, BVH::Fragment* frag )
@@ -2909,7 +2957,7 @@ inline void PrimitiveFragments( const BuildInput& in, BVH::Fragment* frag )
 	{
 		BVH::Fragment& f = frag[i];
 		f.primIdx = i, f.clipped = 0;
-		if (!PrimitiveBox( in, i, f.bmin, f.bmax )) f.bmin = bvhvec3( 1e30f ), f.bmax = bvhvec3( -1e30f );
+		if (!PrimitiveBox( in, i, f.bmin, f.bmax )) f.bmin = kEmptyMin, f.bmax = kEmptyMax;
 	}
 }
 
@@ -2961,7 +3009,7 @@ inline void SplitLeaf( BVH::BVHNode* out, uint32_t* prims, const BuildInput& in,
 		BVH::BVHNode& n = out[p.node];
 		if (n.triCount <= maxPrims || p.depth >= TINYBVH_MAX_DEPTH) continue;
 		const uint32_t first = n.leftFirst, count = n.triCount, half = count / 2;
-		bvhvec3 clo( 1e30f ), chi( -1e30f );
+		bvhvec3 clo = kEmptyMin, chi = kEmptyMax;
 		for (uint32_t i = 0; i < count; i++)
 		{
 			const bvhvec3 c( centroid( prims[first + i], 0, n ), centroid( prims[first + i], 1, n ), centroid( prims[first + i], 2, n ) );
@@ -2979,7 +3027,7 @@ inline void SplitLeaf( BVH::BVHNode* out, uint32_t* prims, const BuildInput& in,
 		{
 			BVH::BVHNode& child = out[pair + c];
 			child.leftFirst = first + c * half, child.triCount = c ? count - half : half;
-			bvhvec3 lo( 1e30f ), hi( -1e30f );
+			bvhvec3 lo = kEmptyMin, hi = kEmptyMax;
 			for (uint32_t i = 0; i < child.triCount; i++)
 			{
 				bvhvec3 a, b;
@@ -3245,7 +3293,7 @@ struct Reinsertion
 		const uint32_t G = n[x].parent;
 		Node& f = n[F];
 		f.left = x, f.right = L, f.triCount = 0, f.height = 0;
-		f.aabbMin = bvhvec3( 1e30f ), f.aabbMax = bvhvec3( -1e30f );
+		f.aabbMin = kEmptyMin, f.aabbMax = kEmptyMax;
 		Replace( G, x, F );
 		n[x].parent = F, n[L].parent = F;
 		RefitUp( F );
@@ -3496,7 +3544,7 @@ bool BVH::ConvertFrom( const BVH_Verbose& original )
 	{
 		if (!Reserve( triCount )) return false;
 		triCount = original.triCount, idxCount = 0, usedNodes = 1;
-		bvhNode[0].aabbMin = bvhvec3( 1e30f ), bvhNode[0].aabbMax = bvhvec3( -1e30f ), bvhNode[0].leftFirst = bvhNode[0].triCount = 0;
+		bvhNode[0].aabbMin = detail::kEmptyMin, bvhNode[0].aabbMax = detail::kEmptyMax, bvhNode[0].leftFirst = bvhNode[0].triCount = 0;
 		detail::PrimitiveFragments( detail::InputOf( *this ), fragment );
 		aabbMin = bvhNode[0].aabbMin, aabbMax = bvhNode[0].aabbMax;
 		return true;
@@ -3650,7 +3698,7 @@ template <int M> bool MBVH<M>::Refit()
 	detail::BuildInput in;
 	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
 	auto leafBox = [&]( uint32_t first, uint32_t count, bvhvec3& lo, bvhvec3& hi ) {
-		lo = bvhvec3( 1e30f ), hi = bvhvec3( -1e30f );
+		lo = bvhvec3( 1e30f, 1e30f, 1e30f ), hi = bvhvec3( -1e30f, -1e30f, -1e30f );
 		for (uint32_t j = 0; j < count; j++)
 		{
 			bvhvec3 a, b;
@@ -3662,7 +3710,7 @@ template <int M> bool MBVH<M>::Refit()
 	{
 		MBVHNode& n = mbvhNode[i];
 		if (n.isLeaf()) { leafBox( n.firstTri, n.triCount, n.aabbMin, n.aabbMax ); continue; }
-		bvhvec3 lo( 1e30f ), hi( -1e30f );
+		bvhvec3 lo( 1e30f, 1e30f, 1e30f ), hi( -1e30f, -1e30f, -1e30f );
 		for (uint32_t j = 0; j < n.childCount; j++)
 			lo = tinybvh_min( lo, mbvhNode[n.child[j]].aabbMin ), hi = tinybvh_max( hi, mbvhNode[n.child[j]].aabbMax );
 		n.aabbMin = lo, n.aabbMax = hi;
@@ -3808,7 +3856,7 @@ template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
 			const uint32_t lane = i & 3, prim = bvh.primIdx[leaf.firstTri + i];
 			uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
 			if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
-			const bvhvec4 &v0 = bvh.verts[vi[0]], &v1 = bvh.verts[vi[1]], &v2 = bvh.verts[vi[2]];
+			const float *v0 = &bvh.verts[vi[0]].x, *v1 = &bvh.verts[vi[1]].x, *v2 = &bvh.verts[vi[2]].x;  // x, y, z
 			for (int a = 0; a < 3; a++)
 				b.v0[a][lane] = v0[a], b.e1[a][lane] = v1[a] - v0[a], b.e2[a][lane] = v2[a] - v0[a];
 			b.prim[lane] = prim;
@@ -4039,6 +4087,7 @@ bool BVH_GPU::ConvertFrom( const BVH& source )
 	{
 		const Item it = stack[--sp];
 		if (it.depth > GPU_STACK_BVH2) { Fail( "BVH_GPU::ConvertFrom: the tree is deeper than the kernel stack (GPU_STACK_BVH2)" ); Release(); idxCount = 0; return false; }
+		if (usedNodes >= interior) { Fail( "BVH_GPU::ConvertFrom: the source tree is malformed (more interior nodes than slots)" ); Release(); idxCount = 0; return false; }
 		const uint32_t self = it.side == 2 ? 0 : usedNodes++;
 		if (it.side == 0) bvhNode[it.parent].left = self;
 		if (it.side == 1) bvhNode[it.parent].right = self;
@@ -4188,14 +4237,14 @@ bool BVH8_CWBVH::ConvertFrom( const MBVH<8>& source )
 		if (idxCount > 0 && src[0].isLeaf()) tasks.data[0].first = src[0].firstTri, tasks.data[0].count = src[0].triCount;
 	}
 	auto rangeBox = [&]( Item& it ) {
-		it.bmin = bvhvec3( 1e30f ), it.bmax = bvhvec3( -1e30f );
+		it.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), it.bmax = bvhvec3( -1e30f, -1e30f, -1e30f );
 		for (uint32_t i = 0; i < it.count; i++) detail::GPUTriangleBox( bvh, prims[it.first + i], it.bmin, it.bmax );
 	};
 	// up to 8 items from a range: leaves of 3 when it has at most 24 primitives, else 8 chunks
 	auto split = [&]( const uint32_t first, const uint32_t count, Item* out ) {
-		bvhvec3 cmin( 1e30f ), cmax( -1e30f );
+		bvhvec3 cmin( 1e30f, 1e30f, 1e30f ), cmax( -1e30f, -1e30f, -1e30f );
 		auto centre = [&]( const uint32_t prim ) {
-			bvhvec3 bmin( 1e30f ), bmax( -1e30f );
+			bvhvec3 bmin( 1e30f, 1e30f, 1e30f ), bmax( -1e30f, -1e30f, -1e30f );
 			detail::GPUTriangleBox( bvh, prim, bmin, bmax );
 			return bmin + bmax;
 		};
@@ -4242,7 +4291,7 @@ bool BVH8_CWBVH::ConvertFrom( const MBVH<8>& source )
 		}
 		// slots by octant (Ylitie et al. 2017, section 3.2): slot s suits the child that lies furthest
 		// against the direction with signs (s & 4, s & 2, s & 1 set: negative); greedy assignment
-		bvhvec3 pmin( 1e30f ), pmax( -1e30f );
+		bvhvec3 pmin( 1e30f, 1e30f, 1e30f ), pmax( -1e30f, -1e30f, -1e30f );
 		for (uint32_t i = 0; i < n; i++) pmin = tinybvh_min( pmin, item[i].bmin ), pmax = tinybvh_max( pmax, item[i].bmax );
 		const bvhvec3 pc = ( pmin + pmax ) * 0.5f;
 		int slotOf[8], itemIn[8];
@@ -4541,7 +4590,15 @@ inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tma
 // time, and also removes float overflow at large coordinates.
 // In double precision (BVH_Double; R = double) the same code shears and evaluates in double: the
 // products are no longer exact, so the test is watertight up to double rounding (not bit-exact).
-template <class R> inline bool IntersectTriangleT( const R* p0, const R* p1, const R* p2, const RayQueryT<R>& q, R& t, R& u, R& v )
+// Forced inline: it is called from many traversal loops, and once the compiler's growth limits
+// make it an out-of-line call, every loop pays a call per triangle (measured: BVH::Intersect lost
+// it when the wide layouts arrived).
+#if defined( _MSC_VER )
+#define TINYBVH_INLINE __forceinline
+#else
+#define TINYBVH_INLINE inline __attribute__( ( always_inline ) )
+#endif
+template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R* p1, const R* p2, const RayQueryT<R>& q, R& t, R& u, R& v )
 {
 	const R az = p0[q.kz] - q.okz, bz = p1[q.kz] - q.okz, cz = p2[q.kz] - q.okz;
 	const R ax = p0[q.kx] - q.okx - q.sx * az, ay = p0[q.ky] - q.oky - q.sy * az;
@@ -4556,7 +4613,7 @@ template <class R> inline bool IntersectTriangleT( const R* p0, const R* p1, con
 	t = (R)tt, u = (R)( V / det ), v = (R)( W / det );
 	return true;
 }
-inline bool IntersectTriangle( const bvhvec4& v0, const bvhvec4& v1, const bvhvec4& v2, const RayQuery& q,
+TINYBVH_INLINE bool IntersectTriangle( const bvhvec4& v0, const bvhvec4& v1, const bvhvec4& v2, const RayQuery& q,
 	float& t, float& u, float& v )
 {
 	return IntersectTriangleT( &v0.x, &v1.x, &v2.x, q, t, u, v );
@@ -5206,16 +5263,6 @@ bool BVH_SoA::IsOccluded( const Ray& ray ) const
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 namespace detail {
 
-// The float build takes boxes through a plain callback, which has no user pointer: the boxes of the
-// build in progress are published here, under a lock held for the whole build (so concurrent
-// BVH_Double builds wait for each other; the build itself still runs on all its threads).
-inline std::mutex& DoubleBuildLock() { static std::mutex lock; return lock; }
-inline const bvhvec3*& DoubleBuildBoxes() { static const bvhvec3* boxes = nullptr; return boxes; }
-inline void DoubleBuildAABB( const unsigned i, bvhvec3& bmin, bvhvec3& bmax )
-{
-	const bvhvec3* b = DoubleBuildBoxes();
-	bmin = b[2 * (size_t)i], bmax = b[2 * (size_t)i + 1];
-}
 inline bool UsableDouble( const bvhdbl3& v )
 {
 	return v.x >= -1e300 && v.x <= 1e300 && v.y >= -1e300 && v.y <= 1e300 && v.z >= -1e300 && v.z <= 1e300;  // NaN fails
@@ -5277,7 +5324,7 @@ bool BVH_Double::BuildFrom( uint32_t primCount )
 	triCount = primCount;
 	// Exact double boxes of the primitives; unusable ones get an inverted box.
 	bvhdbl3* box = (bvhdbl3*)Allocate( ( 2 * (size_t)primCount + 1 ) * sizeof( bvhdbl3 ) );
-	bvhvec3* fbox = (bvhvec3*)Allocate( ( 2 * (size_t)primCount + 1 ) * sizeof( bvhvec3 ) );
+	bvhvec4* fbox = (bvhvec4*)Allocate( ( 3 * (size_t)primCount + 1 ) * sizeof( bvhvec4 ) );
 	bvhNode = (BVHNode*)Allocate( sizeof( BVHNode ) );
 	if (!box || !fbox || !bvhNode) { Free( box ), Free( fbox ), Release(); return false; }
 	bvhdbl3 lo = empty, hi = inverted;
@@ -5303,28 +5350,24 @@ bool BVH_Double::BuildFrom( uint32_t primCount )
 		hi = bvhdbl3( std::max( hi.x, bmax.x ), std::max( hi.y, bmax.y ), std::max( hi.z, bmax.z ) );
 	}
 	// Float boxes relative to the centre, rounded outwards: the float build sees the scene at its own
-	// scale, wherever it is. A NaN box keeps an unusable primitive out of the tree.
+	// scale, wherever it is. Each box goes to the builder as the triangle (min, max, max), whose box
+	// it is; a NaN vertex keeps an unusable primitive out of the tree.
 	const bool any = lo.x <= hi.x;
 	const bvhdbl3 centre( any ? ( lo.x + hi.x ) * 0.5 : 0, any ? ( lo.y + hi.y ) * 0.5 : 0, any ? ( lo.z + hi.z ) * 0.5 : 0 );
 	const float nan = std::numeric_limits<float>::quiet_NaN();
 	for (uint32_t i = 0; i < primCount; i++)
 	{
 		const bvhdbl3 &bmin = box[2 * i], &bmax = box[2 * i + 1];
-		if (!( bmin.x <= bmax.x )) { fbox[2 * i] = fbox[2 * i + 1] = bvhvec3( nan ); continue; }
-		fbox[2 * i] = bvhvec3( detail::RoundOut( bmin.x - centre.x, false ), detail::RoundOut( bmin.y - centre.y, false ),
-			detail::RoundOut( bmin.z - centre.z, false ) );
-		fbox[2 * i + 1] = bvhvec3( detail::RoundOut( bmax.x - centre.x, true ), detail::RoundOut( bmax.y - centre.y, true ),
-			detail::RoundOut( bmax.z - centre.z, true ) );
+		bvhvec4* tri = fbox + 3 * (size_t)i;
+		if (!( bmin.x <= bmax.x )) { tri[0] = tri[1] = tri[2] = bvhvec4( nan, nan, nan, 0 ); continue; }
+		tri[0] = bvhvec4( detail::RoundOut( bmin.x - centre.x, false ), detail::RoundOut( bmin.y - centre.y, false ),
+			detail::RoundOut( bmin.z - centre.z, false ), 0 );
+		tri[1] = tri[2] = bvhvec4( detail::RoundOut( bmax.x - centre.x, true ), detail::RoundOut( bmax.y - centre.y, true ),
+			detail::RoundOut( bmax.z - centre.z, true ), 0 );
 	}
 	BVH topology( context );
 	topology.buildThreads = buildThreads, topology.c_trav = c_trav, topology.c_int = c_int;
-	{
-		std::lock_guard<std::mutex> guard( detail::DoubleBuildLock() );
-		detail::DoubleBuildBoxes() = fbox;
-		topology.Build( detail::DoubleBuildAABB, primCount );
-		detail::DoubleBuildBoxes() = nullptr;
-	}
-	topology.customGetAABB = nullptr;  // the callback's boxes are gone; the copy below needs none
+	topology.Build( bvhvec4slice( fbox, 3 * primCount ) );
 	Free( fbox );
 	if (topology.LastError()[0]) { Fail( topology.LastError() ); Free( box ); Release(); return false; }
 	// Copy the topology; then every box bottom-up in double (children always follow their parent).
@@ -5602,12 +5645,12 @@ template <> struct WideOps<8>
 
 inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
 {
-#if defined( _MSC_VER )
-	unsigned long i;
-	_BitScanForward( &i, m );
-	return (uint32_t)i;
-#else
+#if defined( __GNUC__ ) || defined( __clang__ )
 	return (uint32_t)__builtin_ctz( m );
+#else
+	uint32_t i = 0;  // portable (MSVC compiles this to a bit scan)
+	while (!( m & 1 )) m >>= 1, i++;
+	return i;
 #endif
 }
 
@@ -5717,7 +5760,7 @@ inline int32_t TraverseWideLoop( const WideCPU<W>& tree, const WideQuery<W>& que
 	uint32_t sp = 0, node = 0;
 	int32_t steps = 0;
 	found = false;
-	TINYBVH_ALIGNED( 64 ) float dist[W];
+	alignas( 64 ) float dist[W];
 	while (true)
 	{
 		steps++;
@@ -6609,6 +6652,7 @@ bool BVH::Load( const char* fileName, const bvhvec4* vertices, const uint32_t* i
 
 #undef TINYBVH_SSE
 #undef TINYBVH_AVX2
+#undef TINYBVH_INLINE
 #endif // TINYBVH_IMPLEMENTATION
 
 #undef TINYBVH_ALIGNED

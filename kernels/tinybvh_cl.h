@@ -19,6 +19,7 @@
 // out of tiny_bvh.h, tinybvh_kernels.cl, each after a #line directive, so the node structs are the
 // header's own and compiler messages point at the right file and line.
 // Device choice: $TINYBVH_CL_DEVICE, if set, is a substring of the wanted platform or device name.
+// Compiled programs are cached in $TINYBVH_CL_CACHE when that is set (see Program::Build).
 #pragma once
 
 #ifndef CL_TARGET_OPENCL_VERSION
@@ -220,20 +221,38 @@ struct Program
 		return true;
 	}
 
-	/// Builds the program for dev (OpenCL C 1.2). False with the build log in log.
+	/// Builds the program for dev (OpenCL C 1.2). False with the build log in log. With
+	/// $TINYBVH_CL_CACHE set to a folder, the compiled binary is kept there, keyed by a hash of the
+	/// source, the options, the device and its driver: later processes load it instead of compiling.
 	bool Build( const Device& dev, const char* extraOptions = "" )
 	{
 		Release();
 		std::string source;
 		if (!Source( source, log )) return false;
-		const char* text = source.c_str();
-		const size_t length = source.size();
-		cl_int e;
-		program = clCreateProgramWithSource( dev.context, 1, &text, &length, &e );
-		if (!program) { log = Describe( "clCreateProgramWithSource", e ); return false; }
 		const std::string options = std::string( "-cl-std=CL1.2 " ) + extraOptions;
 		const double t0 = Now();
-		e = clBuildProgram( program, 1, &dev.device, options.c_str(), nullptr, nullptr );
+		const std::string cached = CacheFile( dev, source, options );
+		std::string binary;
+		cl_int e = CL_INVALID_VALUE;
+		fromCache = false;
+		if (!cached.empty() && ReadFile( cached, binary ) && !binary.empty())
+		{
+			const unsigned char* bin = (const unsigned char*)binary.data();
+			const size_t size = binary.size();
+			cl_int status;
+			program = clCreateProgramWithBinary( dev.context, 1, &dev.device, &size, &bin, &status, &e );
+			if (program && e == CL_SUCCESS) e = clBuildProgram( program, 1, &dev.device, options.c_str(), nullptr, nullptr );
+			if (e == CL_SUCCESS) fromCache = true;
+			else if (program) clReleaseProgram( program ), program = nullptr;  // stale or foreign: compile anew
+		}
+		if (!fromCache)
+		{
+			const char* text = source.c_str();
+			const size_t length = source.size();
+			program = clCreateProgramWithSource( dev.context, 1, &text, &length, &e );
+			if (!program) { log = Describe( "clCreateProgramWithSource", e ); return false; }
+			e = clBuildProgram( program, 1, &dev.device, options.c_str(), nullptr, nullptr );
+		}
 		buildSeconds = Now() - t0;
 		size_t n = 0;
 		clGetProgramBuildInfo( program, dev.device, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n );
@@ -248,7 +267,40 @@ struct Program
 			if (e == CL_SUCCESS) occluded[k] = clCreateKernel( program, ( std::string( "occluded_" ) + names[k] ).c_str(), &e );
 			if (e != CL_SUCCESS) { log = Describe( "clCreateKernel", e ); Release(); return false; }
 		}
+		if (!fromCache && !cached.empty()) StoreBinary( cached );
 		return true;
+	}
+	bool fromCache = false;  // the last Build loaded the binary from $TINYBVH_CL_CACHE
+
+	// The cache file for this source, options and device ("" without $TINYBVH_CL_CACHE).
+	static std::string CacheFile( const Device& dev, const std::string& source, const std::string& options )
+	{
+		const char* dir = std::getenv( "TINYBVH_CL_CACHE" );
+		if (!dir || !*dir) return "";
+		char version[256] = {};
+		clGetDeviceInfo( dev.device, CL_DRIVER_VERSION, sizeof( version ) - 1, version, nullptr );
+		const std::string key = source + "\n" + options + "\n" + dev.platformName + "\n" + dev.name + "\n" + version;
+		uint64_t h = 14695981039346656037ull;
+		for (unsigned char ch : key) h = ( h ^ ch ) * 1099511628211ull;
+		char name[64];
+		std::snprintf( name, sizeof( name ), "/tinybvh_%016llx.clbin", (unsigned long long)h );
+		return std::string( dir ) + name;
+	}
+	// Writes the program binary to a temporary name, then renames it: concurrent processes never
+	// read a half-written file.
+	void StoreBinary( const std::string& file ) const
+	{
+		size_t size = 0;
+		if (clGetProgramInfo( program, CL_PROGRAM_BINARY_SIZES, sizeof( size ), &size, nullptr ) != CL_SUCCESS || size == 0) return;
+		std::string binary( size, 0 );
+		unsigned char* ptr = (unsigned char*)&binary[0];
+		if (clGetProgramInfo( program, CL_PROGRAM_BINARIES, sizeof( ptr ), &ptr, nullptr ) != CL_SUCCESS) return;
+		const std::string tmp = file + ".tmp" + std::to_string( (unsigned long long)std::chrono::steady_clock::now().time_since_epoch().count() );
+		FILE* f = std::fopen( tmp.c_str(), "wb" );
+		if (!f) return;
+		const bool ok = std::fwrite( binary.data(), 1, size, f ) == size;
+		if (std::fclose( f ) == 0 && ok) std::rename( tmp.c_str(), file.c_str() );
+		else std::remove( tmp.c_str() );
 	}
 	void Release()
 	{

@@ -59,6 +59,11 @@ tbt_add_test(test_builders test_builders.cpp)
 tbt_add_test(test_soa test_soa.cpp)
 tbt_add_test(test_double test_double.cpp)
 tbt_add_test(test_packets test_packets.cpp)
+# ... and their scalar fallbacks: compiled with TINYBVH_NO_SIMD (own implementation, oracle only)
+add_executable(test_layouts_nosimd test_layouts_nosimd.cpp)
+target_link_libraries(test_layouts_nosimd PRIVATE tinybvh::tinybvh tinybvh_isa tbt_oracle GTest::gtest_main)
+target_compile_options(test_layouts_nosimd PRIVATE ${_tbt_warnings})
+gtest_discover_tests(test_layouts_nosimd PROPERTIES LABELS unit TIMEOUT 300 DISCOVERY_TIMEOUT 60)
 # maintenance: Refit; BVH_Verbose, Optimize, leaf operations, EPOCost; Save / Load (maint_checks.h)
 tbt_add_test(test_refit test_refit.cpp)
 tbt_add_test(test_optimize test_optimize.cpp)
@@ -71,7 +76,10 @@ if(TINYBVH_HAVE_OPENCL)
   add_executable(test_kernels test_kernels.cpp)
   target_link_libraries(test_kernels PRIVATE tbt_common tinybvh_impl tinybvh_cl GTest::gtest_main)
   target_compile_options(test_kernels PRIVATE ${_tbt_warnings})
-  gtest_discover_tests(test_kernels PROPERTIES LABELS kernels TIMEOUT 600 DISCOVERY_TIMEOUT 60)
+  # every test runs in its own process: the compiled program is cached in the build tree
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/cl_cache)
+  gtest_discover_tests(test_kernels PROPERTIES LABELS kernels TIMEOUT 600
+                       ENVIRONMENT "TINYBVH_CL_CACHE=${CMAKE_CURRENT_BINARY_DIR}/cl_cache" DISCOVERY_TIMEOUT 60)
 endif()
 
 # ---- configurations: one executable each; NAME|MACRO,MACRO=VALUE,... ---------------------------------

@@ -6,7 +6,7 @@
 // Every test is skipped, with the reason, when no OpenCL device exists. The program is built once
 // per process (PoCL also caches the compiled binary across processes).
 // Throughput figures: TINYBVH_GPU_BENCH=1 runs Kernels.Throughput (primary / shadow / diffuse rays,
-// best of 3 by profiling events; TINYBVH_GPU_BENCH_SCENE picks the scene, samurai_monastry by default).
+// best of 5 interleaved runs by profiling events; TINYBVH_GPU_BENCH_SCENE picks the scene, samurai_monastry by default).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -283,6 +283,39 @@ TEST( Kernels, BuildLogNamesFileAndLine )
 	EXPECT_EQ( checked, 2 );
 }
 
+// $TINYBVH_CL_CACHE: the second build loads the binary the first stored, and its kernels work.
+TEST( Kernels, ProgramBinaryCache )
+{
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	const std::string dir = ::testing::TempDir() + "tinybvh_cl_cache_test";
+	ASSERT_EQ( std::system( ( "rm -rf '" + dir + "' && mkdir -p '" + dir + "'" ).c_str() ), 0 );
+	const char* before = std::getenv( "TINYBVH_CL_CACHE" );
+	const std::string saved = before ? before : "";
+	setenv( "TINYBVH_CL_CACHE", dir.c_str(), 1 );
+	tinybvh_cl::Program first, second;
+	ASSERT_TRUE( first.Build( cl.dev ) ) << first.log;
+	EXPECT_FALSE( first.fromCache );
+	ASSERT_TRUE( second.Build( cl.dev ) ) << second.log;
+	EXPECT_TRUE( second.fromCache );
+	if (before) setenv( "TINYBVH_CL_CACHE", saved.c_str(), 1 );
+	else unsetenv( "TINYBVH_CL_CACHE" );
+	TBT_LOAD_SCENE( mesh, "teapot" );
+	tinybvh::BVH8_CWBVH g8;
+	g8.Build( mesh.tris.data(), mesh.triCount );
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, 2000, 8 );
+	const std::vector<tinybvh::GPURay> in = ToGPU( rays );
+	std::vector<tinybvh::GPUHit> hits( in.size() );
+	tinybvh_cl::Scene s;
+	ASSERT_TRUE( s.Upload( cl.dev, g8 ) && s.Trace( cl.dev, second, in.data(), (uint32_t)in.size(), hits.data() ) ) << s.error;
+	const std::vector<tbt::LibHit> cpu = tbt::TraceClosest( g8, rays ), gpu = AsLibHits( hits );
+	size_t same = 0;
+	for (size_t i = 0; i < rays.size(); i++) same += cpu[i].hit == gpu[i].hit && ( !cpu[i].hit || cpu[i].prim == gpu[i].prim );
+	EXPECT_GE( same, rays.size() - 2 );
+	std::system( ( "rm -rf '" + dir + "'" ).c_str() );
+}
+
 // ---- throughput (only with TINYBVH_GPU_BENCH=1; no assertions on speed) ------------------------
 
 struct Rng
@@ -353,28 +386,24 @@ TEST( Kernels, Throughput )
 	struct Set { const char* name; const std::vector<tinybvh::Ray>* rays; bool occlusion; } sets[3] = {
 		{ "primary", &primary, false }, { "shadow", &shadow, true }, { "diffuse", &diffuse, false } };
 	std::printf( "[ bench    ] %s, %u triangles, device %s\n", name.c_str(), mesh.triCount, cl.dev.name.c_str() );
-	std::printf( "[ bench    ] %-8s %8s %12s %12s %12s   (MRays/s, best of 3 kernel runs by profiling events)\n", "rays", "count", "BVH_GPU", "BVH4_GPU", "CWBVH" );
+	std::printf( "[ bench    ] %-8s %8s %12s %12s %12s   (MRays/s: best of 5 interleaved runs, profiling events)\n", "rays", "count", "BVH_GPU", "BVH4_GPU", "CWBVH" );
 	for (const Set& set : sets)
 	{
 		std::vector<tinybvh::GPURay> in;
 		for (const tinybvh::Ray& r : *set.rays) in.push_back( tinybvh_cl::ToGPURay( r ) );
-		double mrays[3] = {};
-		for (int k = 0; k < 3; k++)
+		// the three layouts take turns (a warm-up round, then 5 timed rounds), so load from other
+		// processes on the machine affects them alike; best per layout
+		tinybvh_cl::Scene s[3];
+		ASSERT_TRUE( s[0].Upload( cl.dev, g2 ) && s[1].Upload( cl.dev, g4 ) && s[2].Upload( cl.dev, g8 ) );
+		double best[3] = { 1e30, 1e30, 1e30 }, mrays[3];
+		for (int k = 0; k < 3; k++) ASSERT_TRUE( s[k].Prepare( cl.dev, in.data(), (uint32_t)in.size(), sizeof( tinybvh::GPUHit ) ) ) << s[k].error;
+		for (int round = 0; round < 6; round++) for (int k = 0; k < 3; k++)
 		{
-			tinybvh_cl::Scene s;
-			const bool up = k == 0 ? s.Upload( cl.dev, g2 ) : k == 1 ? s.Upload( cl.dev, g4 ) : s.Upload( cl.dev, g8 );
-			ASSERT_TRUE( up ) << s.error;
-			ASSERT_TRUE( s.Prepare( cl.dev, in.data(), (uint32_t)in.size(), sizeof( tinybvh::GPUHit ) ) ) << s.error;
-			cl_kernel kernel = set.occlusion ? cl.prog.occluded[k] : cl.prog.trace[k];
-			double best = 1e30;
-			for (int rep = 0; rep < 4; rep++)  // the first run is a warm-up
-			{
-				double ms = 0;
-				ASSERT_TRUE( s.Launch( cl.dev, kernel, (uint32_t)in.size(), &ms ) ) << s.error;
-				if (rep > 0 && ms < best) best = ms;
-			}
-			mrays[k] = in.size() / ( best * 1e-3 ) * 1e-6;
+			double ms = 0;
+			ASSERT_TRUE( s[k].Launch( cl.dev, set.occlusion ? cl.prog.occluded[k] : cl.prog.trace[k], (uint32_t)in.size(), &ms ) ) << s[k].error;
+			if (round > 0 && ms < best[k]) best[k] = ms;
 		}
+		for (int k = 0; k < 3; k++) mrays[k] = in.size() / ( best[k] * 1e-3 ) * 1e-6;
 		std::printf( "[ bench    ] %-8s %8zu %12.2f %12.2f %12.2f\n", set.name, in.size(), mrays[0], mrays[1], mrays[2] );
 	}
 }

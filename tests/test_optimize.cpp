@@ -62,6 +62,28 @@ TEST_P( SceneOptimize, OptimizeLowersSAHAndKeepsAnswers )
 
 INSTANTIATE_TEST_SUITE_P( Scenes, SceneOptimize, ::testing::Values( "teapot", "bunny_lowres", "legocar", "dragon_lowres", "samurai_monastry" ) );
 
+// BuildHQ trees: triangles in several leaves, leaf boxes around clipped parts. The optimiser only
+// moves boxes, so it works on them too; the result stays unrefittable and gets the lowest SAH of all.
+TEST( Optimize, SpatialSplitTrees )
+{
+	TBT_LOAD_SCENE( mesh, "legocar" );
+	BVH binned, hq;
+	binned.Build( mesh.tris.data(), mesh.triCount );
+	hq.BuildHQ( mesh.tris.data(), mesh.triCount );
+	ASSERT_TRUE( tbt::ValidBVH( hq ) );
+	const float before = hq.SAHCost();
+	ASSERT_TRUE( hq.Optimize() ) << hq.LastError();
+	ASSERT_TRUE( binned.Optimize() );
+	EXPECT_LE( hq.SAHCost(), before );
+	EXPECT_LT( hq.SAHCost(), binned.SAHCost() );
+	EXPECT_FALSE( hq.refittable );
+	EXPECT_FALSE( hq.Refit() );
+	std::string why;
+	EXPECT_TRUE( hq.Validate( &why ) ) << why;
+	EXPECT_TRUE( tbt::MatchesOracle( hq, mesh.tris, 10000, 17 ) );
+	EXPECT_LT( hq.EPOCost(), binned.EPOCost() );
+}
+
 TEST( Optimize, VerboseFlowOfTheManualNeverRaisesSAH )
 {
 	TBT_LOAD_SCENE( mesh, "legocar" );

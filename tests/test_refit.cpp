@@ -156,6 +156,14 @@ TEST( Refit, RefusesTreesThatAreNotRefittable )
 	bvh.Build( mesh.tris.data(), mesh.triCount );  // a new build makes it refittable again
 	EXPECT_TRUE( bvh.refittable );
 	EXPECT_TRUE( bvh.Refit() ) << bvh.LastError();
+	// a real spatial-split tree
+	BVH hq;
+	hq.BuildHQ( mesh.tris.data(), mesh.triCount );
+	ASSERT_FALSE( hq.refittable );
+	const BVH hqBefore( hq );
+	EXPECT_FALSE( hq.Refit() );
+	EXPECT_NE( std::string( hq.LastError() ).find( "BuildHQ" ), std::string::npos ) << hq.LastError();
+	EXPECT_TRUE( SameNodes( hq, hqBefore ) );
 }
 
 // Turns an interior node whose children are both leaves into one leaf in place: the children's

@@ -122,6 +122,27 @@ TEST_P( SceneSerialize, RoundTripGivesTheSameTreeAndHits )
 
 INSTANTIATE_TEST_SUITE_P( Scenes, SceneSerialize, ::testing::Values( "teapot", "bunny_lowres", "legocar", "samurai_monastry" ) );
 
+TEST( SerializeHQ, SpatialSplitTreeRoundTrip )
+{
+	TBT_LOAD_SCENE( mesh, "legocar" );
+	const std::string path = TempPath( "hq.bvh" );
+	BVH hq;
+	hq.BuildHQ( mesh.tris.data(), mesh.triCount );
+	ASSERT_GT( hq.idxCount, mesh.triCount );  // some triangles in several leaves
+	ASSERT_TRUE( hq.Save( path.c_str() ) ) << hq.LastError();
+	BVH loaded;
+	ASSERT_TRUE( loaded.Load( path.c_str(), mesh.tris.data(), mesh.triCount ) ) << loaded.LastError();
+	std::remove( path.c_str() );
+	EXPECT_FALSE( loaded.refittable );
+	EXPECT_EQ( loaded.idxCount, hq.idxCount );
+	EXPECT_EQ( loaded.SAHCost(), hq.SAHCost() );
+	std::string why;
+	EXPECT_TRUE( loaded.Validate( &why ) ) << why;
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 10000 ), 23 );
+	EXPECT_TRUE( tbt::IdenticalHits( tbt::TraceClosest( hq, rays ), tbt::TraceClosest( loaded, rays ), &why ) ) << why;
+}
+
 class Serialize : public ::testing::Test
 {
 protected:

@@ -164,8 +164,9 @@ bool Renderer::HitsAreaLight( const Ray& ray, float& t ) const
 }
 
 // ---- Whitted (parts 1-2) and stochastic (parts 3-4) -----------------------------------------------------
-float3 Renderer::Trace( Ray ray, Sampler& s, int depth, uint64_t& rays ) const
+float3 Renderer::Trace( const Ray& primary, Sampler& s, int depth, uint64_t& rays ) const
 {
+	Ray ray( primary.O, primary.D, primary.t );
 	const bool stochastic = settings.mode != Mode::WHITTED;
 	rays++;
 	const bool hit = FindNearest( world, ray );
@@ -218,8 +219,9 @@ float3 Renderer::Trace( Ray ray, Sampler& s, int depth, uint64_t& rays ) const
 }
 
 // ---- path tracing (part 6 and beyond) --------------------------------------------------------------------
-float3 Renderer::PathTrace( Ray ray, Sampler& s, uint64_t& rays ) const
+float3 Renderer::PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) const
 {
+	Ray ray( primary.O, primary.D, primary.t );
 	float3 L( 0 ), T( 1 );
 	bool specular = true;  // the previous bounce could not have been sampled by NEE
 	const float eps = 0.01f / world.size;

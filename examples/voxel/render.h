@@ -80,8 +80,8 @@ public:
 	Lighting lighting;
 
 	// Shading entry points (public for the tests). px, py, index select the sample stream.
-	float3 Trace( Ray ray, Sampler& s, int depth, uint64_t& rays ) const;      // whitted / stochastic
-	float3 PathTrace( Ray ray, Sampler& s, uint64_t& rays ) const;             // pt
+	float3 Trace( const Ray& primary, Sampler& s, int depth, uint64_t& rays ) const;  // whitted / stochastic
+	float3 PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) const;             // pt
 	float3 Sky( const float3& d ) const;
 private:
 	float3 Sample( const tbx::Camera::Basis& b, const float3& eye, int x, int y, uint32_t index, float3* hitPoint, bool* hit, uint64_t& rays ) const;

@@ -1,6 +1,7 @@
 // world.cpp - MakeScene (see world.h).
 #include "world.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -57,15 +58,53 @@ bool IsPowerOfTwo( uint32_t n ) { return n && !( n & ( n - 1 ) ); }
 void World::Update()
 {
 	const int N = (int)size, E = 1 << kBrickShift, B = ( N + E - 1 ) / E;
-	filled.assign( ( cells.size() + 7 ) / 8, 0 );
+	const size_t n = cells.size();
 	bricks.assign( (size_t)B * B * B, kMaxSkip );
-	for (size_t i = 0; i < cells.size(); i++)
+	// cell distances: d(i) is the least r with cell i in the filled cells grown by r (a cube of radius
+	// r), grown one step at a time by three separable passes of a 3-wide maximum along x, y and z
+	const uint8_t cap = (uint8_t)CellCap();
+	cellDistance.assign( n, cap );
+	std::vector<uint8_t> grown( n ), tmp( n );
+	int lo[3] = { N, N, N }, hi[3] = { 0, 0, 0 };
+	for (size_t i = 0; i < n; i++)
 		if (cells[i])
 		{
-			const int x = (int)( i % N ), y = (int)( i / N % N ), z = (int)( i / N / N );
-			filled[i >> 3] |= (uint8_t)( 1 << ( i & 7 ) ), bricks[x / E + ( y / E ) * B + ( z / E ) * (size_t)B * B] = 0;
+			grown[i] = 1, cellDistance[i] = 0;
+			const int c[3] = { (int)( i % N ), (int)( i / N % N ), (int)( i / N / N ) };
+			bricks[c[0] / E + ( c[1] / E ) * B + ( c[2] / E ) * (size_t)B * B] = 0;
+			for (int a = 0; a < 3; a++) lo[a] = std::min( lo[a], c[a] ), hi[a] = std::max( hi[a], c[a] + 1 );
 		}
-	// distance k: a brick not yet reached with a neighbour (of 26) at distance k - 1
+	for (int a = 0; a < 3; a++) blo[a] = lo[a] < hi[a] ? lo[a] : 0, bhi[a] = lo[a] < hi[a] ? hi[a] : 0;
+	const size_t rowN = (size_t)N, sliceN = (size_t)N * N;
+	for (int r = 1; r < cap; r++)
+	{
+		// along x, within each row; along y and z, whole rows at once (these loops vectorise)
+		for (size_t row = 0; row < n; row += rowN)
+		{
+			const uint8_t* g = &grown[row];
+			uint8_t* o = &tmp[row];
+			o[0] = g[0] | ( N > 1 ? g[1] : 0 );
+			for (int x = 1; x + 1 < N; x++) o[x] = g[x - 1] | g[x] | g[x + 1];
+			if (N > 1) o[N - 1] = g[N - 2] | g[N - 1];
+		}
+		grown.swap( tmp );
+		for (int pass = 0; pass < 2; pass++)
+		{
+			const size_t step = pass == 0 ? rowN : sliceN, span = pass == 0 ? sliceN : n;  // neighbours step apart within span
+			for (size_t i0 = 0; i0 < n; i0 += span)
+				for (size_t k = 0; k < span; k += step)
+				{
+					const uint8_t* g = &grown[i0 + k];
+					uint8_t* o = &tmp[i0 + k];
+					const uint8_t* lo = k > 0 ? g - step : g;
+					const uint8_t* hi = k + step < span ? g + step : g;
+					for (size_t x = 0; x < step; x++) o[x] = lo[x] | g[x] | hi[x];
+				}
+			grown.swap( tmp );
+		}
+		for (size_t i = 0; i < n; i++) cellDistance[i] = grown[i] && cellDistance[i] == cap ? (uint8_t)r : cellDistance[i];
+	}
+	// brick distances: a brick not yet reached with a neighbour (of 26) at distance k - 1
 	std::vector<uint8_t> next = bricks;
 	for (int k = 1; k < kMaxSkip; k++)
 	{
@@ -74,13 +113,13 @@ void World::Update()
 		{
 			const size_t i = x + y * (size_t)B + z * (size_t)B * B;
 			if (bricks[i] < kMaxSkip) continue;
-			bool near = false;
-			for (int dz = -1; dz <= 1 && !near; dz++) for (int dy = -1; dy <= 1 && !near; dy++) for (int dx = -1; dx <= 1 && !near; dx++)
+			bool reached = false;
+			for (int dz = -1; dz <= 1 && !reached; dz++) for (int dy = -1; dy <= 1 && !reached; dy++) for (int dx = -1; dx <= 1 && !reached; dx++)
 			{
 				const int u = x + dx, v = y + dy, w = z + dz;
-				near = u >= 0 && v >= 0 && w >= 0 && u < B && v < B && w < B && bricks[u + v * (size_t)B + w * (size_t)B * B] == k - 1;
+				reached = u >= 0 && v >= 0 && w >= 0 && u < B && v < B && w < B && bricks[u + v * (size_t)B + w * (size_t)B * B] == k - 1;
 			}
-			if (near) next[i] = (uint8_t)k, changed = true;
+			if (reached) next[i] = (uint8_t)k, changed = true;
 		}
 		bricks = next;
 		if (!changed) break;

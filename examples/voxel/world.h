@@ -16,18 +16,20 @@ enum Material : uint32_t { DIFFUSE = 0, MIRROR = 1, GLASS = 2, EMISSIVE = 3 };
 inline uint32_t MaterialOf( uint32_t cell ) { return cell >> 24; }
 inline uint32_t Cell( uint32_t rgb, uint32_t material = DIFFUSE ) { return ( rgb & 0xffffff ) | ( material << 24 ); }
 
-/// The grid (size N, a power of two; cells[x + y*N + z*N*N]) with two views of its empty space for the
-/// DDA: a bit per cell (1/32 of the cells' memory, 256 KiB at 128^3, so that the empty cells a ray
-/// crosses are read from the cache) and, per 8^3 brick, the Chebyshev distance in bricks to the nearest
-/// brick with a filled cell (0: this brick has one), so that a ray crosses empty space in a few steps
-/// ("proximity clouds", Cohen & Sheffer 1994, on a brick grid). Still one flat grid of cells.
+/// The grid (size N, a power of two; cells[x + y*N + z*N*N]) with what the DDA needs to cross empty
+/// space quickly, "proximity clouds" (Cohen & Sheffer 1994) at two scales: per cell, the Chebyshev
+/// distance to the nearest filled cell (0: filled; capped), and the same per 8^3 brick in bricks. It is
+/// still one flat grid of cells: the distances only let a ray jump over cells known to be empty.
 struct World : tbx::VoxelGrid
 {
-	std::vector<uint8_t> filled;  // bit (i & 7) of byte i >> 3: cells[i] != 0
-	std::vector<uint8_t> bricks;  // per brick (bx + by*B + bz*B*B, B = ceil(N / 8)): distance, capped at kMaxSkip
+	std::vector<uint8_t> cellDistance;  // per cell, same order; at most CellCap()
+	std::vector<uint8_t> bricks;        // per brick (bx + by*B + bz*B*B, B = ceil(N / 8)); at most kMaxSkip
+	int blo[3] = { 0, 0, 0 }, bhi[3] = { 0, 0, 0 };  // box of the filled cells [blo, bhi), in cells; empty: all 0
 	static constexpr int kMaxSkip = 16;
 	static constexpr int kBrickShift = 3;  // bricks of 8^3 cells (4^3 measured no faster on viking)
-	/// Rebuilds filled and bricks from cells; call after changing cells.
+	/// Cell distances are capped lower in large worlds, where computing them costs more.
+	int CellCap() const { return size <= 128 ? 8 : size <= 256 ? 6 : 4; }
+	/// Rebuilds the distances from cells; call after changing cells.
 	void Update();
 };
 
