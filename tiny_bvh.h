@@ -2480,7 +2480,7 @@ inline Box4 ClipReference( const BuildInput& in, const BVH::Fragment& r, int a, 
 {
 	bvhvec3 v[3];
 	TriangleOf( in, r.primIdx, v );
-	bvhvec3 bmin( 1e30f ), bmax( -1e30f );
+	bvhvec3 bmin( 1e30f, 1e30f, 1e30f ), bmax( -1e30f, -1e30f, -1e30f );
 	auto add = [&]( const bvhvec3& p ) { bmin = tinybvh_min( bmin, p ), bmax = tinybvh_max( bmax, p ); };
 	for (int i = 0; i < 3; i++)
 	{
@@ -3980,7 +3980,7 @@ template <uint32_t N> void QuantiseChildren( const bvhvec3* bmin, const bvhvec3*
 	uint32_t& e, uint32_t lo[3][( N + 3 ) / 4], uint32_t hi[3][( N + 3 ) / 4] )
 {
 	e = 0;
-	for (uint32_t a = 0; a < 3; a++)
+	for (int a = 0; a < 3; a++)
 	{
 		float umin = 1e30f, umax = -1e30f;
 		for (uint32_t i = 0; i < n; i++) umin = tinybvh_min( umin, bmin[i][a] ), umax = tinybvh_max( umax, bmax[i][a] );
@@ -4130,7 +4130,8 @@ bool BVH4_GPU::ConvertFrom( const MBVH<4>& source )
 	const bool rootLeaf = idxCount > 0 && src[0].isLeaf();
 	uint32_t interior = 1;
 	if (idxCount > 0 && !rootLeaf) for (uint32_t i = 1; i < source.usedNodes; i++) interior += src[i].isLeaf() ? 0 : 1;
-	const uint32_t need = interior * 4 + idxCount * 3;
+	const uint64_t need = (uint64_t)interior * 4 + (uint64_t)idxCount * 3;
+	if (need > 0x7fffffffu) { Fail( "BVH4_GPU::ConvertFrom: more than 2^31 blocks (the child words hold 31 bits)" ); idxCount = 0; return false; }
 	bvh4Data = (bvhvec4*)Allocate( (size_t)need * sizeof( bvhvec4 ) );
 	if (!bvh4Data) { idxCount = 0; return false; }
 	memset( (void*)bvh4Data, 0, (size_t)need * sizeof( bvhvec4 ) );
@@ -4409,6 +4410,14 @@ bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, c
 	else if (h.triCount != primCount || h.vertexHash != detail::GPUVertexHash( vertices, indices, primCount ))
 		why = "BVH8_CWBVH::Load: the file was made for other vertices";
 	else if (h.usedNodes == 0 || h.usedTris != h.idxCount || h.idxCount > h.triCount) why = "BVH8_CWBVH::Load: the file is corrupt";
+	if (!why)  // the size the header promises, before allocating what it asks for
+	{
+		const long at = ftell( f );
+		const bool sized = fseek( f, 0, SEEK_END ) == 0;
+		const uint64_t bytes = sized ? (uint64_t)ftell( f ) : 0, want = sizeof( h ) + (uint64_t)h.usedNodes * sizeof( GPUNodeCW ) + (uint64_t)h.usedTris * sizeof( GPUTriangle );
+		if (!sized || fseek( f, at, SEEK_SET ) != 0 || bytes < want) why = "BVH8_CWBVH::Load: the file is truncated";
+		else if (bytes > want) why = "BVH8_CWBVH::Load: the file is corrupt (longer than its header says)";
+	}
 	if (!why)
 	{
 		bvh8Node = (GPUNodeCW*)Allocate( (size_t)h.usedNodes * sizeof( GPUNodeCW ) );
@@ -4418,7 +4427,11 @@ bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, c
 			fread( bvh8Tris, sizeof( GPUTriangle ), h.usedTris, f ) != h.usedTris) why = "BVH8_CWBVH::Load: the file is truncated";
 	}
 	fclose( f );
-	// every reference inside the arrays, children after their parent (so traversal terminates)
+	// every reference inside the arrays, children after their parent (so traversal terminates), no
+	// path deeper than the kernels' stack (in index order every parent comes before its children)
+	uint8_t* depth = why ? nullptr : (uint8_t*)Allocate( h.usedNodes );
+	if (!why && !depth) why = "";  // reported by Allocate
+	if (depth) memset( depth, 0, h.usedNodes ), depth[0] = 1;
 	for (uint32_t i = 0; !why && i < h.usedNodes; i++)
 	{
 		const GPUNodeCW& n = bvh8Node[i];
@@ -4436,7 +4449,10 @@ bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, c
 			}
 		}
 		if (!why && inner > 0 && ( n.childBase <= i || (uint64_t)n.childBase + inner > h.usedNodes )) why = "BVH8_CWBVH::Load: the file is corrupt";
+		if (!why && inner > 0 && depth[i] >= GPU_STACK_CWBVH) why = "BVH8_CWBVH::Load: the tree is deeper than the kernel stack (GPU_STACK_CWBVH)";
+		for (uint32_t k = 0; !why && k < inner; k++) depth[n.childBase + k] = std::max( depth[n.childBase + k], (uint8_t)( depth[i] + 1 ) );
 	}
+	Free( depth );
 	for (uint32_t i = 0; !why && i < h.usedTris; i++) if (bvh8Tris[i].prim >= h.triCount) why = "BVH8_CWBVH::Load: the file is corrupt";
 	if (why)
 	{
@@ -4452,6 +4468,16 @@ bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, c
 namespace detail {
 
 // ==== [trav.common] ================================================================================
+
+// Forced inlining for the small functions of the traversal loops (box tests, triangle test, tree
+// accessors): they are called from many loops, and once the unit is large the compiler's growth
+// limits turn them into calls, one per node or triangle (measured: BVH::Intersect lost 7-10% that
+// way when the wide and GPU layouts arrived).
+#if defined( _MSC_VER )
+#define TINYBVH_INLINE __forceinline
+#else
+#define TINYBVH_INLINE inline __attribute__( ( always_inline ) )
+#endif
 
 // Per-ray constants of the box and triangle tests, in the precision R of the layout (float: BVH,
 // BVH_SoA, the wide layouts; double: BVH_Double). One set of tests serves both precisions.
@@ -4481,7 +4507,7 @@ constexpr float WidenExit( float ) { return 1.0000004f; }
 constexpr double WidenExit( double ) { return 1.000000000000001; }
 
 // False for rays that must miss: NaN/inf origin or direction, zero direction. V: bvhvec3 or bvhdbl3.
-template <class R, class V> inline bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
+template <class R, class V> TINYBVH_INLINE bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
 {
 	if (!Finite3( O ) || !Finite3( D ) || ( D.x == 0 && D.y == 0 && D.z == 0 )) return false;
 	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
@@ -4497,7 +4523,7 @@ template <class R, class V> inline bool SetupQueryT( const V& O, const V& D, con
 	return true;
 }
 
-inline bool SetupQuery( const Ray& ray, RayQuery& q )
+TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
 {
 	if (!SetupQueryT<float>( ray.O, ray.D, ray.rD, q )) return false;
 #if TINYBVH_SSE
@@ -4526,7 +4552,7 @@ static const float kMiss = std::numeric_limits<float>::infinity();
 // slab). The exit distance is widened by 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal") so rounding
 // never loses a box that the triangle test would hit. Returns the entry distance or kMiss.
 // b: a box as [min x, y, z, -, max x, y, z] in R (the layout of BVH::BVHNode and BVH_Double's node).
-template <class R> inline R BoxEntryT( const R* b, const RayQueryT<R>& q, const R tmax )
+template <class R> TINYBVH_INLINE R BoxEntryT( const R* b, const RayQueryT<R>& q, const R tmax )
 {
 	const R txn = ( b[q.nx] - q.ox ) * q.rx, txf = ( b[q.nx ^ 4] - q.ox ) * q.rx;
 	const R tyn = ( b[q.ny] - q.oy ) * q.ry, tyf = ( b[q.ny ^ 4] - q.oy ) * q.ry;
@@ -4537,7 +4563,7 @@ template <class R> inline R BoxEntryT( const R* b, const RayQueryT<R>& q, const 
 	tfar *= WidenExit( tfar );
 	return ( tnear <= tfar && tnear < tmax ) ? tnear : Miss<R>();
 }
-inline float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float tmax ) { return BoxEntryT( &node.aabbMin.x, q, tmax ); }
+TINYBVH_INLINE float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float tmax ) { return BoxEntryT( &node.aabbMin.x, q, tmax ); }
 
 #if TINYBVH_SSE
 // BoxEntry for both children of a pair at once (they are adjacent: 64 bytes). The four boxes are
@@ -4545,7 +4571,7 @@ inline float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float 
 // swapped, so lanes 0, 2 are near planes and lanes 1, 3 far planes. Far distances are negated, so a
 // single max over the axes (NaNs dropped: _mm_max_ps returns its second operand on NaN) gives
 // [entry1, -exit1, entry2, -exit2]. Bit 0 / bit 2 of the result: child 1 / child 2 is hit.
-inline __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
+TINYBVH_INLINE __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 {
 #if defined( __SSE4_1__ ) || defined( __AVX__ )
 	return _mm_blendv_ps( a, b, mask );
@@ -4556,7 +4582,7 @@ inline __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 
 // The test on per-axis vectors [min1, max1, min2, max2]: BVH_SoA stores its nodes in this form, the
 // BVH's sibling pairs are transposed into it (BoxPair below).
-inline int BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
+TINYBVH_INLINE int BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
 	__m128 m = _mm_setr_ps( 0, -tmax, 0, -tmax );
 	for (int a = 0; a < 3; a++)
@@ -4569,7 +4595,7 @@ inline int BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tma
 	return _mm_movemask_ps( _mm_cmple_ps( m, flipped ) ) & 5;
 }
 
-inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
+TINYBVH_INLINE int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
 	const float* p = &pair->aabbMin.x;
 	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
@@ -4590,14 +4616,6 @@ inline int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tma
 // time, and also removes float overflow at large coordinates.
 // In double precision (BVH_Double; R = double) the same code shears and evaluates in double: the
 // products are no longer exact, so the test is watertight up to double rounding (not bit-exact).
-// Forced inline: it is called from many traversal loops, and once the compiler's growth limits
-// make it an out-of-line call, every loop pays a call per triangle (measured: BVH::Intersect lost
-// it when the wide layouts arrived).
-#if defined( _MSC_VER )
-#define TINYBVH_INLINE __forceinline
-#else
-#define TINYBVH_INLINE inline __attribute__( ( always_inline ) )
-#endif
 template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R* p1, const R* p2, const RayQueryT<R>& q, R& t, R& u, R& v )
 {
 	const R az = p0[q.kz] - q.okz, bz = p1[q.kz] - q.okz, cz = p2[q.kz] - q.okz;
@@ -4631,7 +4649,7 @@ TINYBVH_INLINE bool IntersectTriangle( const bvhvec4& v0, const bvhvec4& v1, con
 // reference, not the primitive: BVH_SoA keeps its triangles in reference order). Ordered: the nearer
 // child first, the other pushed.
 
-template <class Entry, class Ref, class R> inline bool Pop( const Entry* stack, uint32_t& sp, Ref& node, const R tmax )
+template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry* stack, uint32_t& sp, Ref& node, const R tmax )
 {
 	while (sp > 0) if (stack[--sp].dist < tmax) { node = stack[sp].node; return true; }
 	return false;
@@ -4690,14 +4708,14 @@ template <class Node, class R, class Query> struct BinaryTree
 	const Node* nodes;
 	const uint32_t* primIdx;
 	typedef uint32_t Ref;
-	bool Root( const Query& q, R tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != Miss<R>(); }
-	bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const
+	TINYBVH_INLINE bool Root( const Query& q, R tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != Miss<R>(); }
+	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const
 	{
 		first = (uint32_t)nodes[r].leftFirst, count = (uint32_t)nodes[r].triCount;
 		return count > 0;
 	}
-	uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
-	void Children( Ref r, const Query& q, R tmax, Ref& c1, R& d1, Ref& c2, R& d2 ) const
+	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+	TINYBVH_INLINE void Children( Ref r, const Query& q, R tmax, Ref& c1, R& d1, Ref& c2, R& d2 ) const
 	{
 		c1 = (uint32_t)nodes[r].leftFirst, c2 = c1 + 1;
 		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
@@ -4706,7 +4724,7 @@ template <class Node, class R, class Query> struct BinaryTree
 struct BVHTree : BinaryTree<BVH::BVHNode, float, RayQuery>
 {
 #if TINYBVH_SSE
-	void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
 	{
 		c1 = nodes[r].leftFirst, c2 = c1 + 1;
 		const int mask = BoxPair( nodes + c1, q, tmax, d1, d2 );  // bit 0: child 1, bit 2: child 2
@@ -4728,7 +4746,7 @@ struct TriangleFetch
 {
 	const bvhvec4slice& verts;
 	const uint32_t* indices;
-	void Get( uint32_t prim, const bvhvec4*& a, const bvhvec4*& b, const bvhvec4*& c ) const
+	TINYBVH_INLINE void Get( uint32_t prim, const bvhvec4*& a, const bvhvec4*& b, const bvhvec4*& c ) const
 	{
 #ifndef NO_INDEXED_GEOMETRY
 		if (indices)
@@ -4739,7 +4757,7 @@ struct TriangleFetch
 #endif
 		a = &verts[prim * 3], b = &verts[prim * 3 + 1], c = &verts[prim * 3 + 2];
 	}
-	void Get( uint32_t prim, const float*& a, const float*& b, const float*& c ) const
+	TINYBVH_INLINE void Get( uint32_t prim, const float*& a, const float*& b, const float*& c ) const
 	{
 		const bvhvec4 *va, *vb, *vc;
 		Get( prim, va, vb, vc );
@@ -4769,12 +4787,12 @@ struct IndexedFetch
 {
 	TriangleFetch tri;
 	const uint32_t* primIdx;
-	template <class R> void Get( uint32_t i, const R*& a, const R*& b, const R*& c ) const { tri.Get( primIdx[i], a, b, c ); }
+	template <class R> TINYBVH_INLINE void Get( uint32_t i, const R*& a, const R*& b, const R*& c ) const { tri.Get( primIdx[i], a, b, c ); }
 };
 struct RefOrderFetch
 {
 	const bvhvec4* tris;  // 3 per reference
-	void Get( uint32_t i, const float*& a, const float*& b, const float*& c ) const
+	TINYBVH_INLINE void Get( uint32_t i, const float*& a, const float*& b, const float*& c ) const
 	{
 		a = &tris[i * 3].x, b = &tris[i * 3 + 1].x, c = &tris[i * 3 + 2].x;
 	}
@@ -4816,7 +4834,7 @@ template <class Owner, class Fetch, class Tree, class RayT> inline int32_t Close
 	return steps;
 }
 
-template <class Owner, class Fetch, class Tree, class RayT> inline bool AnyHit( const Owner& owner, const Fetch& fetch,
+template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool AnyHit( const Owner& owner, const Fetch& fetch,
 	const Tree& tree, const RayT& ray )
 {
 	typedef decltype( ray.hit.t ) R;
@@ -5219,10 +5237,10 @@ struct SoATree
 	const BVH::BVHNode* root;
 	uint32_t rootCount;
 	struct Ref { uint32_t index, count; };
-	bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = { 0, rootCount }; return BoxEntry( *root, q, tmax ) != kMiss; }
-	bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = r.index, count = r.count; return count > 0; }
-	uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
-	void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = { 0, rootCount }; return BoxEntry( *root, q, tmax ) != kMiss; }
+	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = r.index, count = r.count; return count > 0; }
+	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
 	{
 		const BVH_SoA::BVHNode& n = nodes[r.index];
 		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
@@ -5282,7 +5300,7 @@ struct DoubleFetch
 {
 	const bvhdbl3* verts;
 	const uint32_t* primIdx;
-	void Get( uint32_t i, const double*& a, const double*& b, const double*& c ) const
+	TINYBVH_INLINE void Get( uint32_t i, const double*& a, const double*& b, const double*& c ) const
 	{
 		const size_t p = (size_t)primIdx[i] * 3;
 		a = &verts[p].x, b = &verts[p + 1].x, c = &verts[p + 2].x;
@@ -5583,8 +5601,6 @@ template <int W> struct WideOps
 	TINYBVH_WIDE_OP( Max, x > y ? x : y ) TINYBVH_WIDE_OP( Min, x < y ? x : y )
 	TINYBVH_WIDE_OP( SignOf, std::signbit( y ) ? -x : x )  // a, negated where b has its sign bit set
 #undef TINYBVH_WIDE_OP
-	static const bool fused = false;  // no MulSub (a * b - c in one rounding) here
-	static V MulSub( V a, V b, V c ) { return Sub( Mul( a, b ), c ); }
 #define TINYBVH_WIDE_CMP( name, expr ) \
 	static uint32_t name( V a, V b ) { uint32_t m = 0; for (int i = 0; i < W; i++) { const float x = a.v[i], y = b.v[i]; m |= ( expr ) ? 1u << i : 0; } return m; }
 	TINYBVH_WIDE_CMP( LessEq, x <= y ) TINYBVH_WIDE_CMP( Less, x < y ) TINYBVH_WIDE_CMP( NotEq, x != y )
@@ -5604,13 +5620,7 @@ template <> struct WideOps<4>
 	static V Max( V a, V b ) { return _mm_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm_min_ps( a, b ); }
 	static V SignOf( V a, V b ) { return _mm_xor_ps( a, _mm_and_ps( b, _mm_set1_ps( -0.0f ) ) ); }
-#ifdef __FMA__
-	static const bool fused = true;
-	static V MulSub( V a, V b, V c ) { return _mm_fmsub_ps( a, b, c ); }
-#else
-	static const bool fused = false;
-	static V MulSub( V a, V b, V c ) { return _mm_sub_ps( _mm_mul_ps( a, b ), c ); }
-#endif
+
 	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmple_ps( a, b ) ); }
 	static uint32_t Less( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmplt_ps( a, b ) ); }
 	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmpneq_ps( a, b ) ); }
@@ -5630,13 +5640,7 @@ template <> struct WideOps<8>
 	static V Max( V a, V b ) { return _mm256_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm256_min_ps( a, b ); }
 	static V SignOf( V a, V b ) { return _mm256_xor_ps( a, _mm256_and_ps( b, _mm256_set1_ps( -0.0f ) ) ); }
-#ifdef __FMA__
-	static const bool fused = true;
-	static V MulSub( V a, V b, V c ) { return _mm256_fmsub_ps( a, b, c ); }
-#else
-	static const bool fused = false;
-	static V MulSub( V a, V b, V c ) { return _mm256_sub_ps( _mm256_mul_ps( a, b ), c ); }
-#endif
+
 	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LE_OQ ) ); }
 	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LT_OQ ) ); }
 	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_NEQ_UQ ) ); }
@@ -5659,10 +5663,8 @@ inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
 template <int W> struct WideQuery
 {
 	typename WideOps<W>::V o[3], rNear[3], rFar[3];
-	typename WideOps<W>::V oNear[3], oFar[3];  // FMA form: o * r rounded up (near) / down (far)
 	typename WideOps<4>::V o4[3], d4[3];
 	uint32_t nearRow[3];
-	bool fma;                                  // the FMA form is safe for this ray (o * r finite)
 };
 
 template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
@@ -5672,7 +5674,6 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 	const float finite = ( ray.O.x - ray.O.x ) + ( ray.O.y - ray.O.y ) + ( ray.O.z - ray.O.z ) +
 		( ray.D.x - ray.D.x ) + ( ray.D.y - ray.D.y ) + ( ray.D.z - ray.D.z );
 	if (!( finite == 0 ) || ( ray.D.x == 0 && ray.D.y == 0 && ray.D.z == 0 )) return false;
-	w.fma = true;
 	for (int a = 0; a < 3; a++)
 	{
 		// Reciprocals clamped to +-1e30: (plane - origin) * r is then never NaN (no 0 * inf), so the
@@ -5683,31 +5684,22 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 		w.o[a] = WideOps<W>::Set( ray.O[a] ), w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( r * 1.0000004f );
 		w.o4[a] = WideOps<4>::Set( ray.O[a] ), w.d4[a] = WideOps<4>::Set( ray.D[a] );
 		w.nearRow[a] = 2 * a + ( std::signbit( ray.rD[a] ) ? 1 : 0 );  // -0.0 counts as negative
-		// FMA form, t = plane * r - o * r: one rounding instead of two, and a shorter dependency
-		// chain. o * r is rounded outwards by one ulp (up for entries, down for exits), so the
-		// fused result never lies inside the exact one: boxes are only ever widened. With a zero
-		// direction component and the origin on a plane, entry and exit are then -ulp and +ulp.
-		// (2.4e-7 > 2^-22: two ulps, so the rounded sum still moves; 1e-30 for products of zero.)
-		const float on = ray.O[a] * r, of = ray.O[a] * ( r * 1.0000004f );
-		w.oNear[a] = WideOps<W>::Set( on + ( std::fabs( on ) * 2.4e-7f + 1e-30f ) );
-		w.oFar[a] = WideOps<W>::Set( of - ( std::fabs( of ) * 2.4e-7f + 1e-30f ) );
-		if (!( std::fabs( on ) < 1e38f && std::fabs( of ) < 1e38f )) w.fma = false;
 	}
 	return true;
 }
 
 // The W slab tests of a node (Kay and Kajiya; near/far rows by the signs of D): entry distances into
 // dist, one bit per child entered before its exit and before tmax. Empty slots (min 1e30, max -1e30)
-// get entry +inf, exit -inf. The min/max are taken as trees, two instructions deep.
-template <int W, bool FMA> inline uint32_t WideBoxes( const typename WideCPU<W>::Node& n, const WideQuery<W>& w, float tmax, float* dist )
+// get entry +inf, exit -inf. The min/max are taken as trees, two instructions deep. (An FMA form,
+// plane * r - o * r with o * r rounded outwards, was tried: no faster here, so the exact
+// subtract-then-multiply stays.)
+template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::Node& n, const WideQuery<W>& w, float tmax, float* dist )
 {
 	typedef WideOps<W> O;
 	typedef typename O::V V;
 	const uint32_t nx = w.nearRow[0], ny = w.nearRow[1], nz = w.nearRow[2];
 	auto slab = [&]( uint32_t row, int a, bool nearSide ) {
-		const V b = O::Load( n.bounds[row] );
-		if (FMA) return O::MulSub( b, nearSide ? w.rNear[a] : w.rFar[a], nearSide ? w.oNear[a] : w.oFar[a] );
-		return O::Mul( O::Sub( b, w.o[a] ), nearSide ? w.rNear[a] : w.rFar[a] );
+		return O::Mul( O::Sub( O::Load( n.bounds[row] ), w.o[a] ), nearSide ? w.rNear[a] : w.rFar[a] );
 	};
 	const V txn = slab( nx, 0, true ), tyn = slab( ny, 1, true ), tzn = slab( nz, 2, true );
 	const V txf = slab( nx ^ 1, 0, false ), tyf = slab( ny ^ 1, 1, false ), tzf = slab( nz ^ 1, 2, false );
@@ -5721,7 +5713,7 @@ template <int W, bool FMA> inline uint32_t WideBoxes( const typename WideCPU<W>:
 // a block: bit i set where lane i is hit at 0 < t < tmax; t, u, v per lane. The tests run on the
 // undivided values, with the sign of the determinant folded in, so the division is paid only when
 // a lane is hit.
-inline uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
+TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
 	float* t, float* u, float* v )
 {
 	typedef WideOps<4> O;
@@ -5750,12 +5742,11 @@ inline uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4,
 }
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
-// blocks and returns true on a hit closer than tmax, which it lowers. FMA: the slab test's FMA form.
-template <bool ANY_HIT, bool FMA, int W, class LeafTest>
-inline int32_t TraverseWideLoop( const WideCPU<W>& tree, const WideQuery<W>& query, float& tmax, LeafTest&& leaf, bool& found )
+// blocks and returns true on a hit closer than tmax, which it lowers.
+template <bool ANY_HIT, int W, class LeafTest>
+inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, float& tmax, LeafTest&& leaf, bool& found )
 {
 	typedef WideCPU<W> T;
-	const WideQuery<W> w = query;  // a local copy: the stack stores cannot alias it, so it stays in registers
 	struct Entry { uint32_t node; float dist; } stack[TINYBVH_MAX_DEPTH * W + 1];
 	uint32_t sp = 0, node = 0;
 	int32_t steps = 0;
@@ -5775,7 +5766,7 @@ inline int32_t TraverseWideLoop( const WideCPU<W>& tree, const WideQuery<W>& que
 			continue;
 		}
 		const typename T::Node& n = tree.node[node];  // descend
-		uint32_t mask = WideBoxes<W, FMA>( n, w, tmax, dist );
+		uint32_t mask = WideBoxes<W>( n, w, tmax, dist );
 		if (mask == 0)
 		{
 			if (!Pop( stack, sp, node, tmax )) break;
@@ -5808,13 +5799,6 @@ inline int32_t TraverseWideLoop( const WideCPU<W>& tree, const WideQuery<W>& que
 		node = stack[--sp].node;
 	}
 	return steps;
-}
-
-template <bool ANY_HIT, int W, class LeafTest>
-inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, float& tmax, LeafTest&& leaf, bool& found )
-{
-	if (WideOps<W>::fused && w.fma) return TraverseWideLoop<ANY_HIT, true>( tree, w, tmax, leaf, found );
-	return TraverseWideLoop<ANY_HIT, false>( tree, w, tmax, leaf, found );
 }
 
 } // namespace detail

@@ -295,6 +295,8 @@ size_t LayoutBytes( const tinybvh::BVH_GPU& l )
 {
 	return (size_t)l.usedNodes * sizeof( tinybvh::GPUNode2 ) + (size_t)l.bvh.idxCount * sizeof( tinybvh::GPUTriangle );
 }
+size_t LayoutBytes( const tinybvh::BVH4_CPU& l ) { return l.UsedBytes(); }
+size_t LayoutBytes( const tinybvh::BVH8_CPU& l ) { return l.UsedBytes(); }
 size_t LayoutBytes( const tinybvh::BVH4_GPU& l ) { return (size_t)l.blocks * sizeof( bvhvec4 ); }
 size_t LayoutBytes( const tinybvh::BVH8_CWBVH& l )
 {
@@ -345,6 +347,8 @@ const std::vector<LayoutEntry> kLayouts = {
 	{ "BVH_SoA", "binary, child boxes SoA", Convert<tinybvh::BVH_SoA> },
 	{ "MBVH4", "MBVH<4> (4-wide, generic traversal)", Convert<tinybvh::MBVH<4>> },
 	{ "MBVH8", "MBVH<8> (8-wide, generic traversal)", Convert<tinybvh::MBVH<8>> },
+	{ "BVH4_CPU", "4-wide SSE, SoA triangle leaves", Convert<tinybvh::BVH4_CPU> },
+	{ "BVH8_CPU", "8-wide AVX2, SoA triangle leaves", Convert<tinybvh::BVH8_CPU> },
 	{ "BVH_GPU", "CPU mirror of the BVH2 kernel", Convert<tinybvh::BVH_GPU> },
 	{ "BVH4_GPU", "CPU mirror of the BVH4 kernel", Convert<tinybvh::BVH4_GPU> },
 	{ "BVH8_CWBVH", "CPU mirror of the CWBVH kernel", Convert<tinybvh::BVH8_CWBVH> },
@@ -1194,12 +1198,13 @@ int main( int argc, char** argv )
 		std::fflush( stdout );
 		if (!res.ok) rc = EXIT_VALIDATION;
 		all.push_back( std::move( res ) );
+		// rewritten after every scene: a long run that is stopped keeps what it has measured
+		bool written = true;
+		if (!opt.csv.empty()) written = WriteCsv( opt.csv, all, opt, threads ) && written;
+		if (!opt.json.empty()) written = WriteJson( opt.json, all, opt, threads ) && written;
+		if (!opt.md.empty()) written = WriteMarkdown( opt.md, all, opt, threads ) && written;
+		if (!written) std::fprintf( stderr, "could not write one of the output files\n" );
 	}
-	bool written = true;
-	if (!opt.csv.empty()) written = WriteCsv( opt.csv, all, opt, threads ) && written;
-	if (!opt.json.empty()) written = WriteJson( opt.json, all, opt, threads ) && written;
-	if (!opt.md.empty()) written = WriteMarkdown( opt.md, all, opt, threads ) && written;
-	if (!written) std::fprintf( stderr, "could not write one of the output files\n" );
 	std::printf( "\n%s\n", rc == EXIT_OK ? "all systems agree with Embree" : "VALIDATION FAILED (see above)" );
 	return rc;
 }

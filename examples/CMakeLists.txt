@@ -38,8 +38,6 @@ if(TINYBVH_HAVE_OPENCL)
   target_compile_options(gpu_minimal PRIVATE ${_tbx_example_warnings})
   add_test(NAME example_gpu_minimal COMMAND gpu_minimal)
   set_tests_properties(example_gpu_minimal PROPERTIES LABELS "examples;kernels" SKIP_RETURN_CODE 77 TIMEOUT 300)
-endif()
-if(TINYBVH_HAVE_OPENCL)
   # Without any OpenCL driver (the ICD loader pointed at an empty vendor list) the example says so
   # and exits 77 rather than crashing.
   add_test(NAME example_gpu_minimal_no_device

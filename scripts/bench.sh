@@ -3,7 +3,8 @@
 # the large voxel scene, and writes docs/bench/results.{csv,json,png} and docs/bench/table.md (the
 # table the README shows). Exits with tinybvh_bench's status (1: a system disagrees with Embree).
 #   scripts/bench.sh                      everything (several minutes)
-#   scripts/bench.sh --scene teapot ...   any tinybvh_bench flags replace the default scene list
+#   scripts/bench.sh --repeat 3           extra tinybvh_bench flags are passed on
+#   scripts/bench.sh --scene teapot ...   ... and --scene replaces the default scene list
 # Timings need an otherwise idle machine; the header of every output names the machine.
 set -uo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -16,12 +17,12 @@ cmake --build "$BUILD" -j"$(nproc 2>/dev/null || echo 2)" --target tinybvh_bench
 mkdir -p "$OUT"
 
 ARGS=("$@")
-if [ ${#ARGS[@]} -eq 0 ]; then
+if [[ " $* " != *" --scene "* ]]; then
   SCENES=()
   for f in "${TINYBVH_SHARED:-../shared}"/scenes/*.obj; do SCENES+=("$(basename "$f" .obj)"); done
   # the large scene: floating256 meshed into 2 triangles per exposed voxel face (738k triangles),
   # and the same surface with every face split into 2 x 2 quads (2.95M triangles)
-  ARGS=(--scene "${SCENES[@]}" voxel:floating256 voxel:floating256:2)
+  ARGS=(--scene "${SCENES[@]}" voxel:floating256 voxel:floating256:2 "$@")
 fi
 
 "$BUILD"/bench/tinybvh_bench "${ARGS[@]}" --csv "$OUT/results.csv" --json "$OUT/results.json" \

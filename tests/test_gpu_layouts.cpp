@@ -12,8 +12,8 @@
 #include <limits>
 #include <set>
 
+#include "gpu_checks.h"
 #include "shapes.h"
-#include "test_common.h"
 
 namespace
 {
@@ -200,26 +200,12 @@ bool CheckCWBVH( const tinybvh::BVH8_CWBVH& g, uint32_t node, uint32_t depth, Bo
 
 // ---- traversal against the BVH ----------------------------------------------------------------
 
-std::vector<tbt::OHit> AsOracleHits( const std::vector<tbt::LibHit>& h )
+// The CPU reference of each layout against the BVH on the ray set.
+void CheckAll( const std::string& scene, const tbt::GPULayouts& l, const tbt::GPURaySet& set )
 {
-	std::vector<tbt::OHit> out( h.size() );
-	for (size_t i = 0; i < h.size(); i++) out[i].t = h[i].t, out[i].prim = h[i].hit ? h[i].prim : tbt::kMiss;
-	return out;
-}
-
-template <class Layout> void CheckAgainstBVH( const char* layoutName, const std::string& scene, const Layout& layout,
-	const tbt::TriangleOracle& oracle, const std::vector<tbt::ORay>& rays, const std::vector<tbt::OHit>& bvhHits,
-	const std::vector<float>& occT, const tbt::Tolerance& tol )
-{
-	const std::vector<tbt::LibHit> got = tbt::TraceClosest( layout, rays );
-	const std::vector<uint8_t> occ = tbt::TraceOccluded( layout, rays, occT );
-	tbt::CheckReport closest, occlusion;
-	tbt::CheckClosest( oracle, rays, 1e30f, bvhHits, got, tol, closest );
-	tbt::CheckOccluded( oracle, rays, occT, bvhHits, occ, tol, occlusion );
-	EXPECT_EQ( closest.failures, 0u ) << scene << " " << layoutName << " closest: " << closest.Summary();
-	EXPECT_EQ( occlusion.failures, 0u ) << scene << " " << layoutName << " occlusion: " << occlusion.Summary();
-	std::printf( "[ gpu cpu  ] %s %-9s closest: %s\n[ gpu cpu  ] %s %-9s occlusion: %s\n", scene.c_str(), layoutName,
-		closest.Summary().c_str(), scene.c_str(), layoutName, occlusion.Summary().c_str() );
+	l.ForEach( [&]( const char* name, const auto& layout ) {
+		set.Check( scene + " " + name + " (CPU reference)", tbt::TraceClosest( layout, set.rays ), tbt::TraceOccluded( layout, set.rays, set.occT ) );
+	} );
 }
 
 class GPULayoutScenes : public ::testing::TestWithParam<std::string>
@@ -230,27 +216,13 @@ TEST_P( GPULayoutScenes, StructureAndCPUReferenceMatchBVH )
 {
 	const std::string name = GetParam();
 	TBT_LOAD_SCENE( mesh, name );
-	tinybvh::BVH bvh;
-	bvh.Build( mesh.tris.data(), mesh.triCount );
-	tinybvh::BVH_GPU g2;
-	tinybvh::BVH4_GPU g4;
-	tinybvh::BVH8_CWBVH g8;
-	ASSERT_TRUE( g2.ConvertFrom( bvh ) ) << g2.LastError();
-	ASSERT_TRUE( g4.ConvertFrom( bvh ) ) << g4.LastError();
-	ASSERT_TRUE( g8.ConvertFrom( bvh ) ) << g8.LastError();
-	EXPECT_TRUE( ValidGPU( g2 ) ) << name;
-	EXPECT_TRUE( ValidGPU( g4 ) ) << name;
-	EXPECT_TRUE( ValidGPU( g8 ) ) << name;
-
-	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
-	const tbt::Tolerance tol = tbt::ToleranceFor( bounds );
-	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 50000 ), 4321 );
-	const tbt::TriangleOracle oracle( tbt::Floats( mesh.tris ), mesh.triCount );
-	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( bvh, rays ) );
-	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, bounds.extent, 77 );
-	CheckAgainstBVH( "BVH_GPU", name, g2, oracle, rays, bvhHits, occT, tol );
-	CheckAgainstBVH( "BVH4_GPU", name, g4, oracle, rays, bvhHits, occT, tol );
-	CheckAgainstBVH( "CWBVH", name, g8, oracle, rays, bvhHits, occT, tol );
+	tbt::GPULayouts l;
+	ASSERT_TRUE( l.Make( mesh.tris ) );
+	EXPECT_TRUE( ValidGPU( l.g2 ) ) << name;
+	EXPECT_TRUE( ValidGPU( l.g4 ) ) << name;
+	EXPECT_TRUE( ValidGPU( l.g8 ) ) << name;
+	const tbt::GPURaySet set( l, tbt::MakeSceneRays( l.Verts(), l.TriCount(), l.Bounds(), tbt::TestRayCount( 50000 ), 4321 ), 77 );
+	CheckAll( name, l, set );
 }
 
 INSTANTIATE_TEST_SUITE_P( Scenes, GPULayoutScenes, ::testing::ValuesIn( tbt::SceneNames() ),
@@ -258,20 +230,13 @@ INSTANTIATE_TEST_SUITE_P( Scenes, GPULayoutScenes, ::testing::ValuesIn( tbt::Sce
 
 // ---- adversarial ------------------------------------------------------------------------------
 
-// All three layouts of one triangle soup; each checked for structure.
-struct Layouts
+// All three layouts of one triangle soup, each checked for structure.
+struct Layouts : tbt::GPULayouts
 {
-	std::vector<bvhvec4> tris;  // the BVH borrows them
-	tinybvh::BVH bvh;
-	tinybvh::BVH_GPU g2;
-	tinybvh::BVH4_GPU g4;
-	tinybvh::BVH8_CWBVH g8;
 	::testing::AssertionResult Make( const std::vector<bvhvec4>& triangles )
 	{
-		tris = triangles;
-		bvh.Build( tris.data(), (uint32_t)( tris.size() / 3 ) );
-		if (!g2.ConvertFrom( bvh ) || !g4.ConvertFrom( bvh ) || !g8.ConvertFrom( bvh ))
-			return ::testing::AssertionFailure() << "convert: " << g2.LastError() << g4.LastError() << g8.LastError();
+		auto made = tbt::GPULayouts::Make( triangles );
+		if (!made) return made;
 		auto a = ValidGPU( g2 );
 		if (!a) return a;
 		auto b = ValidGPU( g4 );
@@ -332,8 +297,7 @@ TEST( GPULayouts, BadRaysMissAndAxisAlignedRaysHit )
 		EXPECT_FALSE( l.g2.IsOccluded( r ) || l.g4.IsOccluded( r ) || l.g8.IsOccluded( r ) );
 	}
 	// axis-aligned rays on a grid that includes the cube's face and cell planes: same as the BVH
-	const tbt::SceneBounds b = tbt::BoundsOf( &l.bvh.verts[0].x, l.bvh.triCount );
-	const tbt::TriangleOracle oracle( &l.bvh.verts[0].x, l.bvh.triCount );
+	const tbt::SceneBounds b = l.Bounds();
 	std::vector<tbt::ORay> rays;
 	for (int axis = 0; axis < 3; axis++) for (int i = 0; i <= 16; i++) for (int j = 0; j <= 16; j++) for (int sgn = -1; sgn <= 1; sgn += 2)
 	{
@@ -344,47 +308,17 @@ TEST( GPULayouts, BadRaysMissAndAxisAlignedRaysHit )
 		d[axis] = (float)sgn;
 		rays.push_back( tbt::MakeORay( o[0], o[1], o[2], d[0], d[1], d[2] ) );
 	}
-	const tbt::Tolerance tol = tbt::ToleranceFor( b );
-	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( l.bvh, rays ) );
-	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, b.extent, 5 );
-	CheckAgainstBVH( "BVH_GPU", "gridcube", l.g2, oracle, rays, bvhHits, occT, tol );
-	CheckAgainstBVH( "BVH4_GPU", "gridcube", l.g4, oracle, rays, bvhHits, occT, tol );
-	CheckAgainstBVH( "CWBVH", "gridcube", l.g8, oracle, rays, bvhHits, occT, tol );
-}
-
-// Triangles halving in size towards a corner: the builder's depth limit (64) is reached, and the
-// kernels' fixed stacks must still suffice (the converters refuse trees they cannot trace).
-std::vector<bvhvec4> DeepScene()
-{
-	std::vector<bvhvec4> v;
-	float s = 1;
-	for (int i = 0; i < 120; i++, s *= 0.5f)
-		v.push_back( bvhvec4( s, 0, 0, 0 ) ), v.push_back( bvhvec4( s * 1.5f, 0, 0, 0 ) ), v.push_back( bvhvec4( s, s * 0.5f, s * 0.25f, 0 ) );
-	return v;
+	CheckAll( "gridcube", l, tbt::GPURaySet( l, rays, 5 ) );
 }
 
 TEST( GPULayouts, DeepTree )
 {
 	Layouts l;
-	ASSERT_TRUE( l.Make( DeepScene() ) );
+	ASSERT_TRUE( l.Make( tbt::DeepSoup() ) );
 	const tbt::TreeWalk walk = tbt::WalkTree( l.bvh );
 	EXPECT_GT( walk.maxDepth, 30u );
-	const tbt::SceneBounds b = tbt::BoundsOf( &l.bvh.verts[0].x, l.bvh.triCount );
-	const tbt::TriangleOracle oracle( &l.bvh.verts[0].x, l.bvh.triCount );
-	std::vector<tbt::ORay> rays = tbt::MakeSceneRays( &l.bvh.verts[0].x, l.bvh.triCount, b, 6000, 11 );
-	for (uint32_t i = 0; i < l.bvh.triCount; i++)  // straight at every triangle, down to the deepest leaves
-	{
-		const bvhvec4 *t = &l.tris[i * 3];
-		const float cx = ( t[0].x + t[1].x + t[2].x ) / 3, cy = ( t[0].y + t[1].y + t[2].y ) / 3, cz = ( t[0].z + t[1].z + t[2].z ) / 3;
-		const float size = t[1].x - t[0].x;
-		rays.push_back( tbt::MakeORay( cx, cy + 0.001f * size, cz - size, 0, -0.001f, 1 ) );
-	}
-	const tbt::Tolerance tol = tbt::ToleranceFor( b );
-	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( l.bvh, rays ) );
-	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, b.extent, 5 );
-	CheckAgainstBVH( "BVH_GPU", "deep", l.g2, oracle, rays, bvhHits, occT, tol );
-	CheckAgainstBVH( "BVH4_GPU", "deep", l.g4, oracle, rays, bvhHits, occT, tol );
-	CheckAgainstBVH( "CWBVH", "deep", l.g8, oracle, rays, bvhHits, occT, tol );
+	const std::vector<tbt::ORay> rays = tbt::DeepSoupRays( l, 6000 );
+	CheckAll( "deep", l, tbt::GPURaySet( l, rays, 5 ) );
 	// the aimed rays hit in every layout, down to triangles of 2^-40 (below ~2^-60 the float edge
 	// functions of the GPU triangle test underflow: a documented limit of the GPU layouts)
 	for (uint32_t i = 0; i < 40; i++)
@@ -475,16 +409,22 @@ TEST( GPULayouts, CWBVHSaveLoad )
 	}
 	EXPECT_FALSE( stale.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) );
 	EXPECT_NE( std::string( stale.LastError() ).find( "truncated" ), std::string::npos ) << stale.LastError();
-	std::string corrupt = bytes;
-	const size_t headerBytes = 8 + 6 * 4 + 6 * 4 + 8;
-	uint32_t childBase = 0xfffffff0u;
-	std::memcpy( &corrupt[headerBytes + 16], &childBase, 4 );  // the root's childBase
+	// corrupt: the root's childBase, the first triangle's prim, the node count
+	const size_t headerBytes = 8 + 6 * 4 + 6 * 4 + 8, usedNodesAt = 8 + 4 * 4, firstTriAt = headerBytes + g8.usedNodes * 80 + 12;
+	const size_t offsets[3] = { headerBytes + 16, firstTriAt, usedNodesAt };
+	const uint32_t values[3] = { 0xfffffff0u, 0xfffffff0u, 0x7fffffffu };
+	const char* expected[3] = { "corrupt", "corrupt", "truncated" };
+	for (int k = 0; k < 3; k++)
 	{
-		std::ofstream out( file, std::ios::binary );
-		out.write( corrupt.data(), (std::streamsize)corrupt.size() );
+		std::string corrupt = bytes;
+		std::memcpy( &corrupt[offsets[k]], &values[k], 4 );
+		{
+			std::ofstream out( file, std::ios::binary );
+			out.write( corrupt.data(), (std::streamsize)corrupt.size() );
+		}
+		EXPECT_FALSE( stale.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) ) << k;
+		EXPECT_NE( std::string( stale.LastError() ).find( expected[k] ), std::string::npos ) << k << ": " << stale.LastError();
 	}
-	EXPECT_FALSE( stale.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) );
-	EXPECT_NE( std::string( stale.LastError() ).find( "corrupt" ), std::string::npos ) << stale.LastError();
 	tinybvh::Ray r( bvhvec3( 0, 0, 0 ), bvhvec3( 0, 0, 1 ) );
 	stale.Intersect( r );  // an empty layout after a failed load: misses
 	EXPECT_EQ( r.hit.t, 1e30f );

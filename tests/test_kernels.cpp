@@ -15,7 +15,7 @@
 #include <limits>
 #include <utility>
 
-#include "test_common.h"
+#include "gpu_checks.h"
 #include "tinybvh_cl.h"
 
 namespace
@@ -73,53 +73,43 @@ std::vector<tbt::LibHit> AsLibHits( const std::vector<tinybvh::GPUHit>& h, float
 	return out;
 }
 
-std::vector<tbt::OHit> AsOracleHits( const std::vector<tbt::LibHit>& h )
-{
-	std::vector<tbt::OHit> out( h.size() );
-	for (size_t i = 0; i < h.size(); i++) out[i].t = h[i].t, out[i].prim = h[i].hit ? h[i].prim : tbt::kMiss;
-	return out;
-}
-
-// The kernels of one layout on the rays: checked against the BVH (through the oracle) and compared
-// with the layout's CPU reference (the same code: differences can only come from the compiler's
-// float arithmetic, and are reported).
-template <class Layout> void CheckKernels( const char* layoutName, const std::string& scene, const Layout& layout,
-	const tbt::TriangleOracle& oracle, const std::vector<tbt::ORay>& rays, const std::vector<tbt::OHit>& bvhHits,
-	const std::vector<float>& occT, const tbt::Tolerance& tol )
+// The kernels of one layout on the ray set: checked against the BVH (through the oracle) and compared
+// with the layout's CPU reference (the same code: differences can only come from the device
+// compiler's float arithmetic; they are counted and must stay rare).
+template <class Layout> void CheckKernels( const std::string& what, const Layout& layout, const tbt::GPURaySet& set )
 {
 	CL& cl = Shared();
 	tinybvh_cl::Scene gpu;
 	ASSERT_TRUE( gpu.Upload( cl.dev, layout ) ) << gpu.error;
-	const std::vector<tinybvh::GPURay> in = ToGPU( rays ), inOcc = ToGPU( rays, &occT );
-	std::vector<tinybvh::GPUHit> hits( rays.size() );
-	std::vector<uint32_t> flags( rays.size() );
+	const std::vector<tinybvh::GPURay> in = ToGPU( set.rays ), inOcc = ToGPU( set.rays, &set.occT );
+	std::vector<tinybvh::GPUHit> hits( in.size() );
+	std::vector<uint32_t> flags( in.size() );
 	double msClosest = 0, msOcc = 0;
 	ASSERT_TRUE( gpu.Trace( cl.dev, cl.prog, in.data(), (uint32_t)in.size(), hits.data(), &msClosest ) ) << gpu.error;
 	ASSERT_TRUE( gpu.Occluded( cl.dev, cl.prog, inOcc.data(), (uint32_t)inOcc.size(), flags.data(), &msOcc ) ) << gpu.error;
 	const std::vector<tbt::LibHit> got = AsLibHits( hits );
 	std::vector<uint8_t> occ( flags.size() );
 	for (size_t i = 0; i < flags.size(); i++) occ[i] = flags[i] ? 1 : 0;
-
-	tbt::CheckReport closest, occlusion;
-	tbt::CheckClosest( oracle, rays, 1e30f, bvhHits, got, tol, closest );
-	tbt::CheckOccluded( oracle, rays, occT, bvhHits, occ, tol, occlusion );
-	EXPECT_EQ( closest.failures, 0u ) << scene << " " << layoutName << " kernel closest: " << closest.Summary();
-	EXPECT_EQ( occlusion.failures, 0u ) << scene << " " << layoutName << " kernel occlusion: " << occlusion.Summary();
+	set.Check( what + " (kernel)", got, occ );
 
 	// against the CPU reference of the same layout
-	const std::vector<tbt::LibHit> cpu = tbt::TraceClosest( layout, rays );
-	const std::vector<uint8_t> cpuOcc = tbt::TraceOccluded( layout, rays, occT );
+	const std::vector<tbt::LibHit> cpu = tbt::TraceClosest( layout, set.rays );
+	const std::vector<uint8_t> cpuOcc = tbt::TraceOccluded( layout, set.rays, set.occT );
 	size_t differ = 0, occDiffer = 0;
-	for (size_t i = 0; i < rays.size(); i++)
+	for (size_t i = 0; i < in.size(); i++)
 	{
-		differ += cpu[i].hit != got[i].hit || ( got[i].hit && ( cpu[i].prim != got[i].prim || std::fabs( cpu[i].t - got[i].t ) > tol.tolT ) );
+		differ += cpu[i].hit != got[i].hit || ( got[i].hit && ( cpu[i].prim != got[i].prim || std::fabs( cpu[i].t - got[i].t ) > set.tol.tolT ) );
 		occDiffer += cpuOcc[i] != occ[i];
 	}
-	EXPECT_LE( differ, rays.size() / 1000 ) << scene << " " << layoutName << ": kernel and CPU reference differ too often";
-	EXPECT_LE( occDiffer, rays.size() / 1000 ) << scene << " " << layoutName << ": kernel and CPU reference differ too often";
-	std::printf( "[ kernel   ] %s %-9s closest %.1f ms, occluded %.1f ms; vs CPU reference: %zu / %zu differ\n"
-				 "[ kernel   ]   closest: %s\n[ kernel   ]   occlusion: %s\n",
-		scene.c_str(), layoutName, msClosest, msOcc, differ, occDiffer, closest.Summary().c_str(), occlusion.Summary().c_str() );
+	EXPECT_LE( differ, in.size() / 1000 ) << what << ": kernel and CPU reference differ too often";
+	EXPECT_LE( occDiffer, in.size() / 1000 ) << what << ": kernel and CPU reference differ too often";
+	std::printf( "[ kernel   ] %s: closest %.1f ms, occluded %.1f ms; vs CPU reference: %zu / %zu rays differ\n", what.c_str(),
+		msClosest, msOcc, differ, occDiffer );
+}
+
+void CheckAllKernels( const std::string& scene, const tbt::GPULayouts& l, const tbt::GPURaySet& set )
+{
+	l.ForEach( [&]( const char* name, const auto& layout ) { CheckKernels( scene + " " + name, layout, set ); } );
 }
 
 class KernelScenes : public ::testing::TestWithParam<std::string>
@@ -131,21 +121,10 @@ TEST_P( KernelScenes, KernelsMatchBVH )
 	TBT_NEED_OPENCL();
 	const std::string name = GetParam();
 	TBT_LOAD_SCENE( mesh, name );
-	tinybvh::BVH bvh;
-	bvh.Build( mesh.tris.data(), mesh.triCount );
-	tinybvh::BVH_GPU g2;
-	tinybvh::BVH4_GPU g4;
-	tinybvh::BVH8_CWBVH g8;
-	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) ) << g2.LastError() << g4.LastError() << g8.LastError();
-	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
-	const tbt::Tolerance tol = tbt::ToleranceFor( bounds );
-	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 100000 ), 2468 );
-	const tbt::TriangleOracle oracle( tbt::Floats( mesh.tris ), mesh.triCount );
-	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( bvh, rays ) );
-	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, bounds.extent, 13 );
-	CheckKernels( "BVH_GPU", name, g2, oracle, rays, bvhHits, occT, tol );
-	CheckKernels( "BVH4_GPU", name, g4, oracle, rays, bvhHits, occT, tol );
-	CheckKernels( "CWBVH", name, g8, oracle, rays, bvhHits, occT, tol );
+	tbt::GPULayouts l;
+	ASSERT_TRUE( l.Make( mesh.tris ) );
+	const tbt::GPURaySet set( l, tbt::MakeSceneRays( l.Verts(), l.TriCount(), l.Bounds(), tbt::TestRayCount( 100000 ), 2468 ), 13 );
+	CheckAllKernels( name, l, set );
 }
 
 INSTANTIATE_TEST_SUITE_P( Scenes, KernelScenes, ::testing::ValuesIn( tbt::SceneNames() ),
@@ -158,12 +137,9 @@ TEST( Kernels, BadRaysMissAndEmptySceneMisses )
 	TBT_NEED_OPENCL();
 	CL& cl = Shared();
 	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
-	tinybvh::BVH bvh;
-	bvh.Build( mesh.tris.data(), mesh.triCount );
-	tinybvh::BVH_GPU g2;
-	tinybvh::BVH4_GPU g4;
-	tinybvh::BVH8_CWBVH g8;
-	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) );
+	tbt::GPULayouts l;
+	ASSERT_TRUE( l.Make( mesh.tris ) );
+	const tinybvh::BVH& bvh = l.bvh;
 	const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
 	const bvhvec3 c = ( bvh.aabbMin + bvh.aabbMax ) * 0.5f;
 	const float bad[][6] = { { nan, c.y, c.z, 0, 0, 1 }, { c.x, c.y, c.z, nan, 0, 1 }, { c.x, inf, c.z, 0, 0, 1 }, { c.x, c.y, c.z, 0, 0, 0 },
@@ -183,7 +159,7 @@ TEST( Kernels, BadRaysMissAndEmptySceneMisses )
 		}
 	};
 	tinybvh_cl::Scene s2, s4, s8;
-	ASSERT_TRUE( s2.Upload( cl.dev, g2 ) && s4.Upload( cl.dev, g4 ) && s8.Upload( cl.dev, g8 ) );
+	ASSERT_TRUE( s2.Upload( cl.dev, l.g2 ) && s4.Upload( cl.dev, l.g4 ) && s8.Upload( cl.dev, l.g8 ) );
 	checkMiss( "BVH_GPU", s2 ), checkMiss( "BVH4_GPU", s4 ), checkMiss( "CWBVH", s8 );
 
 	// the empty scene: every ray misses, none of the kernels reads out of bounds
@@ -201,33 +177,13 @@ TEST( Kernels, BadRaysMissAndEmptySceneMisses )
 
 // A tree as deep as the builder makes them (triangles halving in size), traced to its deepest
 // leaves: the kernels' fixed stacks hold.
+// A tree as deep as the builder makes them, traced to its deepest leaves: the fixed stacks hold.
 TEST( Kernels, DeepTree )
 {
 	TBT_NEED_OPENCL();
-	std::vector<bvhvec4> tris;
-	float s = 1;
-	for (int i = 0; i < 120; i++, s *= 0.5f)
-		tris.push_back( bvhvec4( s, 0, 0, 0 ) ), tris.push_back( bvhvec4( s * 1.5f, 0, 0, 0 ) ), tris.push_back( bvhvec4( s, s * 0.5f, s * 0.25f, 0 ) );
-	tinybvh::BVH bvh;
-	bvh.Build( tris.data(), 120 );
-	tinybvh::BVH_GPU g2;
-	tinybvh::BVH4_GPU g4;
-	tinybvh::BVH8_CWBVH g8;
-	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) );
-	const tbt::SceneBounds b = tbt::BoundsOf( &tris[0].x, 120 );
-	std::vector<tbt::ORay> rays = tbt::MakeSceneRays( &tris[0].x, 120, b, 4000, 17 );
-	for (uint32_t i = 0; i < 120; i++)
-	{
-		const float size = tris[i * 3 + 1].x - tris[i * 3].x, cx = tris[i * 3].x + size * 0.5f, cy = tris[i * 3 + 2].y / 3, cz = tris[i * 3 + 2].z / 3;
-		rays.push_back( tbt::MakeORay( cx, cy + 0.001f * size, cz - size, 0, -0.001f, 1 ) );
-	}
-	const tbt::TriangleOracle oracle( &tris[0].x, 120 );
-	const tbt::Tolerance tol = tbt::ToleranceFor( b );
-	const std::vector<tbt::OHit> bvhHits = AsOracleHits( tbt::TraceClosest( bvh, rays ) );
-	const std::vector<float> occT = tbt::OcclusionDistances( bvhHits, b.extent, 5 );
-	CheckKernels( "BVH_GPU", "deep", g2, oracle, rays, bvhHits, occT, tol );
-	CheckKernels( "BVH4_GPU", "deep", g4, oracle, rays, bvhHits, occT, tol );
-	CheckKernels( "CWBVH", "deep", g8, oracle, rays, bvhHits, occT, tol );
+	tbt::GPULayouts l;
+	ASSERT_TRUE( l.Make( tbt::DeepSoup() ) );
+	CheckAllKernels( "deep", l, tbt::GPURaySet( l, tbt::DeepSoupRays( l, 4000 ), 5 ) );
 }
 
 // Build errors name the file and line they are in: a kernel source with an error, and the #line
@@ -333,12 +289,9 @@ TEST( Kernels, Throughput )
 	const char* sceneEnv = std::getenv( "TINYBVH_GPU_BENCH_SCENE" );
 	const std::string name = sceneEnv && *sceneEnv ? sceneEnv : "samurai_monastry";
 	TBT_LOAD_SCENE( mesh, name );
-	tinybvh::BVH bvh;
-	bvh.Build( mesh.tris.data(), mesh.triCount );
-	tinybvh::BVH_GPU g2;
-	tinybvh::BVH4_GPU g4;
-	tinybvh::BVH8_CWBVH g8;
-	ASSERT_TRUE( g2.ConvertFrom( bvh ) && g4.ConvertFrom( bvh ) && g8.ConvertFrom( bvh ) );
+	tbt::GPULayouts l;
+	ASSERT_TRUE( l.Make( mesh.tris ) );
+	const tinybvh::BVH& bvh = l.bvh;
 
 	// primary: a pinhole camera looking at the centre of the bounds from the one of 8 candidate
 	// viewpoints (around the centre, at two heights) that sees the most geometry
@@ -394,7 +347,7 @@ TEST( Kernels, Throughput )
 		// the three layouts take turns (a warm-up round, then 5 timed rounds), so load from other
 		// processes on the machine affects them alike; best per layout
 		tinybvh_cl::Scene s[3];
-		ASSERT_TRUE( s[0].Upload( cl.dev, g2 ) && s[1].Upload( cl.dev, g4 ) && s[2].Upload( cl.dev, g8 ) );
+		ASSERT_TRUE( s[0].Upload( cl.dev, l.g2 ) && s[1].Upload( cl.dev, l.g4 ) && s[2].Upload( cl.dev, l.g8 ) );
 		double best[3] = { 1e30, 1e30, 1e30 }, mrays[3];
 		for (int k = 0; k < 3; k++) ASSERT_TRUE( s[k].Prepare( cl.dev, in.data(), (uint32_t)in.size(), sizeof( tinybvh::GPUHit ) ) ) << s[k].error;
 		for (int round = 0; round < 6; round++) for (int k = 0; k < 3; k++)

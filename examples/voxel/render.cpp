@@ -329,7 +329,7 @@ void Renderer::FrameReproject( const tbx::Camera& cam )
 	const int w = settings.width, h = settings.height;
 	const size_t n = (size_t)w * h;
 	if (current.size() != n)
-		current.assign( n, float3( 0 ) ), points.assign( n, float3( 0 ) ), count.assign( n, 0 ), pointValid.assign( n, 0 ), history.assign( n, float3( 0 ) ), historyCount.assign( n, 0 ), frame = 0;
+		current.assign( n, float3( 0 ) ), count.assign( n, 0 ), pointValid.assign( n, 0 ), history.assign( n, float3( 0 ) ), historyCount.assign( n, 0 ), frame = 0;
 	const tbx::Camera::Basis b = cam.MakeBasis();
 	const bool hasHistory = frame > 0;
 	const int spp = std::max( 1, settings.spp );

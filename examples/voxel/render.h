@@ -79,9 +79,10 @@ public:
 	Settings settings;
 	Lighting lighting;
 
-	// Shading entry points (public for the tests). px, py, index select the sample stream.
-	float3 Trace( const Ray& primary, Sampler& s, int depth, uint64_t& rays ) const;  // whitted / stochastic
-	float3 PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) const;             // pt
+	// Shading (public for the tests): the radiance along a ray, drawing its random numbers from s and
+	// adding the rays it traces to rays. Trace: normals / Whitted / stochastic; PathTrace: pt.
+	float3 Trace( const Ray& primary, Sampler& s, int depth, uint64_t& rays ) const;
+	float3 PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) const;
 	float3 Sky( const float3& d ) const;
 private:
 	float3 Sample( const tbx::Camera::Basis& b, const float3& eye, int x, int y, uint32_t index, float3* hitPoint, bool* hit, uint64_t& rays ) const;
@@ -91,9 +92,10 @@ private:
 	void FrameReproject( const tbx::Camera& cam );
 	const World& world;
 	const BlueNoise* blueNoise;
-	std::vector<float3> accum, result, history, current, points;
-	std::vector<float> historyCount, count;
-	std::vector<uint8_t> pointValid;
+	std::vector<float3> accum, result;             // plain accumulation: sum of samples, shown average
+	std::vector<float3> history, current;          // reprojection: last blended frame, this frame's samples
+	std::vector<float> historyCount, count;        // samples behind each history / current pixel
+	std::vector<uint8_t> pointValid;               // reprojection found the pixel in the previous frame
 	Frustum prevFrustum{};
 	int frame = 0, samples = 0;
 	uint64_t raysLastFrame = 0, primaryLastFrame = 0;

@@ -54,7 +54,7 @@ int RunWindow( const World& world, const Lighting& lighting, Settings settings, 
 	if (!win) { glfwTerminate(); error = "cannot create a window with OpenGL"; return 1; }
 	glfwMakeContextCurrent( win );
 	glfwSwapInterval( 0 );
-	settings.totalSamples = 1 << 20;  // open-ended accumulation: stratification falls back to white noise
+	settings.totalSamples = 1 << 20;  // open-ended accumulation: stratification spreads over 2^20 samples
 	Renderer renderer( world, lighting, settings, noise );
 	FreeCamera cam( camera );
 	std::vector<uint8_t> rgb;
