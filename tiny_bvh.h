@@ -41,14 +41,15 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [refit]         Refit: bottom-up bounds update
     [optimize]      BVH_Verbose, Optimize (reinsertion, Bittner et al. 2013), leaf operations
     [convert.wide]  MBVH collapse and the CPU wide layouts' converters
-    [convert.gpu]   converters into the GPU layouts
+    [convert.gpu]   converters into the GPU layouts (conservative quantisation); BVH8_CWBVH Save / Load
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit
     [trav.packet]   BVH::Intersect256Rays
     [trav.soa]      BVH_SoA::Intersect / IsOccluded
     [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
     [trav.wide]     MBVH, BVH4_CPU and BVH8_CPU traversal
-    [trav.gpu]      CPU reference traversal of the GPU layouts (mirrors the kernels)
+    [trav.gpu]      traversal of the GPU layouts, shared with the OpenCL kernels (kernels/), and
+                    their CPU Intersect / IsOccluded that run the same code
     [stats]         SAHCost, EPOCost, NodeCount, LeafCount, PrimCount, Validate
     [io]            Save / Load: the versioned binary file format
 
@@ -495,6 +496,7 @@ protected:
 namespace detail { struct Builder; }  // the build machinery ([build.binned]); reads BVH's internals
 namespace detail { struct Maintenance; }  // refit, leaf operations, conversions, Save/Load ([refit] .. [io])
 class BVH_Verbose;
+struct BLASInstance;  // [layout.tlas]
 /// Optimize progress: called after every round with the SAH so far; return false to stop early.
 typedef bool ( *OptimizeProgress )( uint32_t round, uint32_t rounds, float sah, void* userdata );
 
@@ -541,6 +543,11 @@ public:
 	/// primitive i blocks the ray before ray.hit.t. Without the callbacks every ray misses.
 	void Build( void ( *getAABB )( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ), uint32_t primCount );
 #endif
+	/// TLAS over instances of the BLASes in blasList ([tlas]): calls instances[i].Update, then the
+	/// binned builder over the world boxes. Both arrays stay borrowed until the next Build.
+	void Build( BLASInstance* instances, uint32_t instCount, BVHBase** blasList, uint32_t blasCount );
+	/// True if any triangle comes within r of pos (closest-point distance <= r); triangles only.
+	bool IntersectSphere( const bvhvec3& pos, const float r ) const;
 	/// Midpoint splits on the longest centroid axis: the fastest build, for short-lived trees.
 	void BuildQuick( const bvhvec4* vertices, uint32_t primCount );
 	void BuildQuick( const bvhvec4slice& vertices );
@@ -633,6 +640,10 @@ public:
 	bool (*customIntersect)( Ray&, const unsigned ) = nullptr;
 	bool (*customIsOccluded)( const Ray&, const unsigned ) = nullptr;
 	void ( *customGetAABB )( const unsigned, bvhvec3&, bvhvec3& ) = nullptr;
+	BLASInstance* instList = nullptr;        // TLAS: the instances (borrowed), else nullptr
+	BVHBase** blasList = nullptr;            // TLAS: the BLASes (borrowed)
+	uint32_t blasCount = 0;
+	bool isTLAS() const { return instList && !verts && !customGetAABB; }  // a later Build of triangles ends it
 
 private:
 	friend struct detail::Builder;
@@ -644,6 +655,62 @@ private:
 	void CopySettings( const BVH& other );
 	bool Reserve( uint32_t prims );
 };
+
+// ==== [layout.tlas] ================================================================================
+
+/// One placement of a BLAS in a TLAS. Convention: transform maps BLAS (object) space to world
+/// space, row-major, column vectors: world = transform * (object, 1), translation in cells 3, 7, 11
+/// (the bvhmat4 convention). Update (called by the TLAS build) computes invTransform and the world
+/// box (the 8 transformed corners of the BLAS box). A singular or non-finite transform (or one
+/// whose inverse is not finite) is rejected: Update returns false, the box is left empty and the
+/// instance is never hit; BVH::Build( instances, ... ) then reports it through LastError.
+/// Hits: ray.hit.inst (INST_IDX_BITS == 32) or the top INST_IDX_BITS bits of ray.hit.prim hold the
+/// instance index; t is in world units (the BLAS-space ray is not renormalised).
+struct BLASInstance
+{
+	BLASInstance( uint32_t blasIndex = 0 ) : blasIdx( blasIndex ) {}
+	bvhmat4 transform;                       // object to world
+	bvhmat4 invTransform;                    // world to object (written by Update)
+	bvhvec3 aabbMin = bvhvec3( 1e30f, 1e30f, 1e30f );  // world bounds (written by Update)
+	uint32_t blasIdx = 0;                    // index into the TLAS build's blasList
+	bvhvec3 aabbMax = bvhvec3( -1e30f, -1e30f, -1e30f );
+	uint32_t mask = 0xFFFFFFFFu;             // the instance is traced when ( ray.mask & mask ) != 0
+	/// Inverse and world box for this blas (BVH, BVH_SoA, BVH4_CPU, BVH8_CPU or a TLAS). False:
+	/// singular / non-finite transform or an unsupported layout (box left empty).
+	bool Update( BVHBase* blas );
+};
+
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+class BVH_Double;
+/// Double-precision instance (also called InstanceEx): the same convention as BLASInstance, with
+/// 4x4 doubles, for a TLAS over BVH_Double BLASes (TLAS_Double in [tlas]).
+struct BLASInstanceEx
+{
+	BLASInstanceEx( uint64_t blasIndex = 0 ) : blasIdx( blasIndex ) {}
+	double transform[16] = { 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1 };
+	double invTransform[16] = { 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1 };
+	bvhdbl3 aabbMin = bvhdbl3( 1e300, 1e300, 1e300 ), aabbMax = bvhdbl3( -1e300, -1e300, -1e300 );
+	uint64_t blasIdx = 0;
+	uint32_t mask = 0xFFFFFFFFu;
+	bool Update( const BVH_Double* blas );   // as BLASInstance::Update, in double
+};
+typedef BLASInstanceEx InstanceEx;
+#endif
+
+namespace detail {
+int32_t TLASIntersect( const BVH& tlas, Ray& ray );          // [tlas]: what BVH::Intersect runs for a TLAS
+bool TLASIsOccluded( const BVH& tlas, const Ray& ray );
+// INST_IDX_BITS is ABI (the layout of Intersection): every translation unit references the check
+// symbol of its own value, which only the implementation defines, so units built with a different
+// value fail to link instead of misreading hits.
+template <int BITS> struct InstIdxBitsCheck { static const int value; };
+template <> const int InstIdxBitsCheck<INST_IDX_BITS>::value;
+#if defined( __GNUC__ )
+__attribute__( ( used ) ) static const int* const instIdxBitsRef = &InstIdxBitsCheck<INST_IDX_BITS>::value;
+#else
+[[maybe_unused]] static const int* const instIdxBitsRef = &InstIdxBitsCheck<INST_IDX_BITS>::value;
+#endif
+} // namespace detail
 
 // ==== [layout.verbose] =============================================================================
 
@@ -1448,6 +1515,8 @@ struct BuildInput
 	bvhvec4slice verts;
 	const uint32_t* indices = nullptr;
 	void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ) = nullptr;
+	const int8_t* boxes = nullptr;  // or boxes in memory: min at boxes + i * boxStride, max 16 bytes on (TLAS)
+	uint32_t boxStride = 0;
 	uint32_t primCount = 0;
 };
 
@@ -1463,9 +1532,10 @@ inline bvhvec4slice IndexedSlice( const bvhvec4* vertices, const uint32_t* indic
 // Box of primitive i, or false when it must stay out of the tree (see "odd input" at the top).
 inline bool PrimitiveBox( const BuildInput& in, uint32_t i, bvhvec3& bmin, bvhvec3& bmax )
 {
-	if (in.getAABB)
+	if (in.getAABB || in.boxes)
 	{
-		in.getAABB( i, bmin, bmax );
+		if (in.boxes) bmin = *(const bvhvec3*)( in.boxes + (size_t)i * in.boxStride ), bmax = *(const bvhvec3*)( in.boxes + (size_t)i * in.boxStride + 16 );
+		else in.getAABB( i, bmin, bmax );
 		return UsableCoord( bmin.x ) && UsableCoord( bmin.y ) && UsableCoord( bmin.z ) && UsableCoord( bmax.x ) &&
 			UsableCoord( bmax.y ) && UsableCoord( bmax.z ) && bmin.x <= bmax.x && bmin.y <= bmax.y && bmin.z <= bmax.z;
 	}
@@ -2965,6 +3035,7 @@ inline BuildInput InputOf( const BVH& bvh )
 {
 	BuildInput in;
 	in.verts = bvh.verts, in.indices = bvh.vertIdx, in.getAABB = bvh.customGetAABB, in.primCount = bvh.triCount;
+	if (bvh.isTLAS() && bvh.triCount) in.boxes = (const int8_t*)&bvh.instList[0].aabbMin, in.boxStride = sizeof( BLASInstance );  // [tlas]
 	return in;
 }
 
@@ -4863,11 +4934,13 @@ template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool 
 
 int32_t BVH::Intersect( Ray& ray ) const
 {
+	if (instList && isTLAS()) return detail::TLASIntersect( *this, ray );  // [tlas]
 	return detail::ClosestHit( *this, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::BVHTree{ { bvhNode, primIdx } }, ray );
 }
 
 bool BVH::IsOccluded( const Ray& ray ) const
 {
+	if (instList && isTLAS()) return detail::TLASIsOccluded( *this, ray );  // [tlas]
 	return detail::AnyHit( *this, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::BVHTree{ { bvhNode, primIdx } }, ray );
 }
 
@@ -5662,7 +5735,7 @@ inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
 // lanes for the boxes and to 4 lanes (with D) for the triangle blocks; the near row of each axis.
 template <int W> struct WideQuery
 {
-	typename WideOps<W>::V o[3], rNear[3], rFar[3];
+	typename WideOps<W>::V oNear[3], oFar[3], rNear[3], rFar[3];  // origin nudged for entries / exits
 	typename WideOps<4>::V o4[3], d4[3];
 	uint32_t nearRow[3];
 };
@@ -5677,11 +5750,15 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 	for (int a = 0; a < 3; a++)
 	{
 		// Reciprocals clamped to +-1e30: (plane - origin) * r is then never NaN (no 0 * inf), so the
-		// slab distances can be combined in any order; for a zero direction component the sign of
-		// the product still says on which side of the plane the origin is. The far reciprocal is
+		// slab distances can be combined in any order. The origin is nudged by two ulps against D
+		// for the exits and along D for the entries, so an origin exactly on a plane, with a zero
+		// direction component, counts as inside the slab (entry < 0 < exit) as the NaN rule of
+		// BoxEntry has it; elsewhere this only widens boxes by two ulps. The far reciprocal is
 		// widened by 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal"), as BoxEntry widens the exit.
 		const float r = std::fabs( ray.rD[a] ) < 1e30f ? ray.rD[a] : std::copysign( 1e30f, ray.rD[a] );
-		w.o[a] = WideOps<W>::Set( ray.O[a] ), w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( r * 1.0000004f );
+		const float nudge = std::copysign( std::fabs( ray.O[a] ) * 2.4e-7f + 1e-30f, r );  // 2.4e-7 > 2^-22
+		w.oNear[a] = WideOps<W>::Set( ray.O[a] + nudge ), w.oFar[a] = WideOps<W>::Set( ray.O[a] - nudge );
+		w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( r * 1.0000004f );
 		w.o4[a] = WideOps<4>::Set( ray.O[a] ), w.d4[a] = WideOps<4>::Set( ray.D[a] );
 		w.nearRow[a] = 2 * a + ( std::signbit( ray.rD[a] ) ? 1 : 0 );  // -0.0 counts as negative
 	}
@@ -5699,7 +5776,8 @@ template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::N
 	typedef typename O::V V;
 	const uint32_t nx = w.nearRow[0], ny = w.nearRow[1], nz = w.nearRow[2];
 	auto slab = [&]( uint32_t row, int a, bool nearSide ) {
-		return O::Mul( O::Sub( O::Load( n.bounds[row] ), w.o[a] ), nearSide ? w.rNear[a] : w.rFar[a] );
+		return nearSide ? O::Mul( O::Sub( O::Load( n.bounds[row] ), w.oNear[a] ), w.rNear[a] )
+			: O::Mul( O::Sub( O::Load( n.bounds[row] ), w.oFar[a] ), w.rFar[a] );
 	};
 	const V txn = slab( nx, 0, true ), tyn = slab( ny, 1, true ), tzn = slab( nz, 2, true );
 	const V txf = slab( nx ^ 1, 0, false ), tyf = slab( ny ^ 1, 1, false ), tzf = slab( nz ^ 1, 2, false );
@@ -6138,6 +6216,235 @@ bool BVH8_CWBVH::IsOccluded( const Ray& ray ) const
 	return detail::GPUAnyHit( ray, bvh8Node && idxCount, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) { return detail::tinybvh_gpu_trace_cwbvh( bvh8Node, bvh8Tris, q, any, h ); } );
 }
 
+// ==== [tlas] =======================================================================================
+// Instancing: a TLAS is a BVH over the world boxes of BLASInstances, built by the binned builder
+// (the instances' boxes are its build input) and traced by the loop of [trav.bvh]; its "primitive
+// test" moves the ray into the instance's object space and traces the BLAS through VisitBLAS, the
+// one place that knows the layouts a BLAS may have. Also BVH::IntersectSphere.
+
+namespace detail {
+
+template <> const int InstIdxBitsCheck<INST_IDX_BITS>::value = INST_IDX_BITS;
+
+// 4x4 inverse by cofactors, in double. Only affine matrices (last row 0 0 0 1) are accepted: the
+// traversal moves rays with tinybvh_transform_point / _vector. False when singular (|det| tiny
+// against the scale of the 3x3 part) or when anything is not finite.
+template <class T> inline bool InvertAffine( const T* m, T* inv )
+{
+	for (int i = 0; i < 16; i++) if (!std::isfinite( (double)m[i] )) return false;
+	if (m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1) return false;
+	const double a = m[0], b = m[1], c = m[2], d = m[4], e = m[5], f = m[6], g = m[8], h = m[9], k = m[10];
+	const double A = e * k - f * h, B = f * g - d * k, C = d * h - e * g;
+	const double det = a * A + b * B + c * C;
+	double s = 0;
+	for (int i = 0; i < 11; i++) if (( i & 3 ) != 3) s = std::max( s, std::fabs( (double)m[i] ) );
+	if (!( std::fabs( det ) > 1e-12 * s * s * s )) return false;
+	const double r = 1.0 / det;
+	double o[12] = { A * r, ( c * h - b * k ) * r, ( b * f - c * e ) * r, 0, B * r, ( a * k - c * g ) * r,
+		( c * d - a * f ) * r, 0, C * r, ( b * g - a * h ) * r, ( a * e - b * d ) * r, 0 };
+	for (int row = 0; row < 3; row++)  // translation: -R^-1 t
+		o[row * 4 + 3] = -( o[row * 4] * m[3] + o[row * 4 + 1] * m[7] + o[row * 4 + 2] * m[11] );
+	for (int i = 0; i < 12; i++) if (!std::isfinite( (T)o[i] )) return false;
+	for (int i = 0; i < 12; i++) inv[i] = (T)o[i];
+	inv[12] = inv[13] = inv[14] = 0, inv[15] = 1;
+	return true;
+}
+
+// World box of an object box under an affine m (Arvo 1990, "Transforming Axis-Aligned Bounding
+// Boxes", Graphics Gems): per output axis, the translation plus the smaller / larger product per term.
+template <class T, class V> inline void TransformBox( const T* m, const V& bmin, const V& bmax, V& omin, V& omax )
+{
+	for (int row = 0; row < 3; row++)
+	{
+		T lo = m[row * 4 + 3], hi = lo;
+		for (int col = 0; col < 3; col++)
+		{
+			const T p = m[row * 4 + col] * bmin[col], q = m[row * 4 + col] * bmax[col];
+			lo += std::min( p, q ), hi += std::max( p, q );
+		}
+		omin[row] = lo, omax[row] = hi;
+	}
+}
+
+inline const BVH& BaseBVH( const BVH& b ) { return b; }
+inline const BVH& BaseBVH( const BVH_SoA& b ) { return b.bvh; }
+template <int W> inline const BVH& BaseBVH( const WideCPU<W>& b ) { return b.bvh; }
+
+// The one dispatch over BLAS layouts (STYLE.md section 5): f( layout ) for the supported ones,
+// fallback otherwise. Adding a layout: one case here (it needs Intersect, IsOccluded, BaseBVH).
+template <class Ret, class F> TINYBVH_INLINE Ret VisitBLAS( const BVHBase* b, Ret fallback, F&& f )
+{
+	switch (b->layout)
+	{
+	case BVHBase::LAYOUT_BVH: return f( *static_cast<const BVH*>( b ) );
+	case BVHBase::LAYOUT_BVH_SOA: return f( *static_cast<const BVH_SoA*>( b ) );
+	case BVHBase::LAYOUT_BVH4_CPU: return f( *static_cast<const BVH4_CPU*>( b ) );
+	case BVHBase::LAYOUT_BVH8_CPU: return f( *static_cast<const BVH8_CPU*>( b ) );
+	default: return fallback;  // BVH_Double goes under a double TLAS; GPU / verbose layouts: no CPU BLAS
+	}
+}
+
+inline void SetInstance( Intersection& hit, uint32_t inst )
+{
+#if INST_IDX_BITS == 32
+	hit.inst = inst;
+#else
+	hit.prim = ( hit.prim & ( ( 1u << ( 32 - INST_IDX_BITS ) ) - 1 ) ) | ( inst << ( 32 - INST_IDX_BITS ) );
+#endif
+}
+
+// Closest hit (out: the hit record to improve) or any hit (out unused) through a TLAS. The object
+// space ray keeps the transformed, unnormalised direction, so its t is the world t.
+template <bool ANY_HIT> inline int32_t TraverseTLAS( const BVH& tlas, const Ray& ray, Intersection* out, bool& found )
+{
+	found = false;
+	RayQuery q;
+	if (!tlas.bvhNode || tlas.idxCount == 0 || !SetupQuery( ray, q )) return 0;
+	float tmax = ray.hit.t;
+	int32_t blasSteps = 0;
+	const BLASInstance* inst = tlas.instList;
+	BVHBase* const* blas = tlas.blasList;
+	const uint32_t* primIdx = tlas.primIdx;
+	const int32_t steps = TraverseTree<ANY_HIT>( BVHTree{ { tlas.bvhNode, primIdx } }, q, tmax, [&]( uint32_t ref, float& t ) {
+		const uint32_t i = primIdx[ref];
+		const BLASInstance& b = inst[i];
+		if (!( b.mask & ray.mask )) return false;
+		Ray r;
+		r.O = tinybvh_transform_point( ray.O, b.invTransform ), r.D = tinybvh_transform_vector( ray.D, b.invTransform );
+		r.rD = bvhvec3( 1.0f / r.D.x, 1.0f / r.D.y, 1.0f / r.D.z );
+		r.mask = ray.mask, r.hit = ANY_HIT ? ray.hit : *out, r.hit.t = t;
+		r.instIdx = INST_IDX_BITS == 32 ? i : i << ( ( 32 - INST_IDX_BITS ) & 31 );
+		if (ANY_HIT) return VisitBLAS( blas[b.blasIdx], false, [&]( const auto& l ) { return l.IsOccluded( r ); } );
+		blasSteps += VisitBLAS( blas[b.blasIdx], 0, [&]( const auto& l ) { return l.Intersect( r ); } );
+		if (!( r.hit.t < t )) return false;
+		*out = r.hit, t = r.hit.t;
+		SetInstance( *out, i );
+		return true;
+	}, found );
+	return steps + blasSteps;
+}
+
+int32_t TLASIntersect( const BVH& tlas, Ray& ray )
+{
+	bool found;
+	return TraverseTLAS<false>( tlas, ray, &ray.hit, found );
+}
+
+bool TLASIsOccluded( const BVH& tlas, const Ray& ray )
+{
+	bool found;
+	TraverseTLAS<true>( tlas, ray, nullptr, found );
+	return found;
+}
+
+// IntersectSphere's vector (bvhdbl3 may be compiled out by NO_DOUBLE_PRECISION_SUPPORT).
+struct Dbl3 { double x, y, z; };
+inline Dbl3 operator+( const Dbl3& a, const Dbl3& b ) { return { a.x + b.x, a.y + b.y, a.z + b.z }; }
+inline Dbl3 operator-( const Dbl3& a, const Dbl3& b ) { return { a.x - b.x, a.y - b.y, a.z - b.z }; }
+inline Dbl3 operator*( const Dbl3& a, const double s ) { return { a.x * s, a.y * s, a.z * s }; }
+inline double Dot( const Dbl3& a, const Dbl3& b ) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline Dbl3 ToDbl3( const bvhvec3& v ) { return { v.x, v.y, v.z }; }
+
+// Squared distance from p to the triangle a, b, c (closest point by Voronoi regions, Ericson 2005,
+// "Real-Time Collision Detection", 5.1.5), in double.
+inline double PointTriangleDist2( const Dbl3& p, const Dbl3& a, const Dbl3& b, const Dbl3& c )
+{
+	const Dbl3 ab = b - a, ac = c - a, ap = p - a;
+	auto dist2 = [&]( const Dbl3& q ) { const Dbl3 d = p - q; return Dot( d, d ); };
+	const double d1 = Dot( ab, ap ), d2 = Dot( ac, ap );
+	if (d1 <= 0 && d2 <= 0) return dist2( a );
+	const Dbl3 bp = p - b;
+	const double d3 = Dot( ab, bp ), d4 = Dot( ac, bp );
+	if (d3 >= 0 && d4 <= d3) return dist2( b );
+	const double vc = d1 * d4 - d3 * d2;
+	if (vc <= 0 && d1 >= 0 && d3 <= 0) return dist2( a + ab * ( d1 / ( d1 - d3 ) ) );
+	const Dbl3 cp = p - c;
+	const double d5 = Dot( ab, cp ), d6 = Dot( ac, cp );
+	if (d6 >= 0 && d5 <= d6) return dist2( c );
+	const double vb = d5 * d2 - d1 * d6;
+	if (vb <= 0 && d2 >= 0 && d6 <= 0) return dist2( a + ac * ( d2 / ( d2 - d6 ) ) );
+	const double va = d3 * d6 - d5 * d4;
+	if (va <= 0 && ( d4 - d3 ) >= 0 && ( d5 - d6 ) >= 0) return dist2( b + ( c - b ) * ( ( d4 - d3 ) / ( ( d4 - d3 ) + ( d5 - d6 ) ) ) );
+	const double sum = va + vb + vc;
+	if (!( sum > 0 )) return dist2( a );  // degenerate triangle: its vertices are all that is left
+	return dist2( a + ab * ( vb / sum ) + ac * ( vc / sum ) );
+}
+
+} // namespace detail
+
+bool BLASInstance::Update( BVHBase* blas )
+{
+	aabbMin = bvhvec3( 1e30f, 1e30f, 1e30f ), aabbMax = bvhvec3( -1e30f, -1e30f, -1e30f );
+	const BVH* base = blas ? detail::VisitBLAS( blas, (const BVH*)nullptr, []( const auto& l ) { return &detail::BaseBVH( l ); } ) : nullptr;
+	if (!base || !detail::InvertAffine( transform.cell, invTransform.cell )) return false;
+	if (base->idxCount == 0 || !( base->aabbMin.x <= base->aabbMax.x )) return true;  // empty BLAS: never hit
+	detail::TransformBox( transform.cell, base->aabbMin, base->aabbMax, aabbMin, aabbMax );
+	return true;
+}
+
+void BVH::Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, uint32_t count )
+{
+	static_assert( offsetof( BLASInstance, aabbMax ) == offsetof( BLASInstance, aabbMin ) + 16, "box layout the builder reads" );
+	const bool tooMany = INST_IDX_BITS < 32 && (uint64_t)instCount > ( 1ull << INST_IDX_BITS );
+	if (( !instances && instCount ) || ( !blases && count ) || tooMany) instCount = 0;
+	std::atomic<uint32_t> rejected{ 0 }, firstRejected{ ~0u };
+	const uint32_t threads = detail::BuildThreads( buildThreads, instCount * 4 );  // Update: ~4 primitives' work
+	detail::Fork( threads, [&]( uint32_t ti ) {
+		const uint32_t a = (uint32_t)( (uint64_t)instCount * ti / threads ), e = (uint32_t)( (uint64_t)instCount * ( ti + 1 ) / threads );
+		for (uint32_t i = a; i < e; i++)
+		{
+			BLASInstance& inst = instances[i];
+			if (inst.Update( inst.blasIdx < count ? blases[inst.blasIdx] : nullptr )) continue;
+			rejected++;
+			uint32_t f = firstRejected.load();
+			while (i < f && !firstRejected.compare_exchange_weak( f, i )) {}
+		}
+	} );
+	detail::BuildInput in;
+	in.boxes = instCount ? (const int8_t*)&instances[0].aabbMin : nullptr, in.boxStride = sizeof( BLASInstance );
+	in.primCount = instCount;
+	detail::Builder::Build( *this, in, false );
+	instList = instances ? instances : (BLASInstance*)this;  // non-null even when empty: still a TLAS (rays miss)
+	blasList = blases, blasCount = count, refittable = false;
+	char msg[160];
+	if (tooMany) snprintf( msg, sizeof( msg ), "BVH::Build (TLAS): more than 2^%d instances (INST_IDX_BITS)", INST_IDX_BITS ), Fail( msg );
+	else if (instCount == 0 && ( !instances || !blases ) && ( instances || blases )) Fail( "BVH::Build (TLAS): null instance or BLAS list" );
+	else if (rejected) snprintf( msg, sizeof( msg ), "BVH::Build (TLAS): %u instance(s) left out (first: %u): singular or non-affine transform, bad blasIdx, or unsupported BLAS layout",
+		rejected.load(), firstRejected.load() ), Fail( msg );
+}
+
+bool BVH::IntersectSphere( const bvhvec3& pos, const float r ) const
+{
+	if (!bvhNode || idxCount == 0 || !verts || !( r >= 0 ) || !detail::Finite3( pos )) return false;
+	const double r2 = (double)r * r;
+	const detail::Dbl3 p = detail::ToDbl3( pos );
+	detail::TriangleFetch fetch{ verts, vertIdx };
+	uint32_t stack[TINYBVH_MAX_DEPTH + 1], sp = 0, n = 0;
+	while (true)
+	{
+		const BVHNode& node = bvhNode[n];
+		double d2 = 0;  // squared distance from pos to the node's box
+		for (int a = 0; a < 3; a++)
+		{
+			const double lo = node.aabbMin[a], hi = node.aabbMax[a], v = pos[a];
+			const double d = v < lo ? lo - v : ( v > hi ? v - hi : 0 );
+			d2 += d * d;
+		}
+		if (d2 <= r2 && node.aabbMin.x <= node.aabbMax.x)
+		{
+			if (!node.isLeaf()) { stack[sp++] = node.leftFirst + 1, n = node.leftFirst; continue; }
+			for (uint32_t i = 0; i < node.triCount; i++)
+			{
+				const bvhvec4 *a, *b, *c;
+				fetch.Get( primIdx[node.leftFirst + i], a, b, c );
+				if (detail::PointTriangleDist2( p, detail::ToDbl3( *a ), detail::ToDbl3( *b ), detail::ToDbl3( *c ) ) <= r2) return true;
+			}
+		}
+		if (sp == 0) return false;
+		n = stack[--sp];
+	}
+}
+
 // ==== [stats] ======================================================================================
 
 float BVH::SAHCost( uint32_t nodeIdx ) const
@@ -6216,6 +6523,7 @@ bool BVH::Validate( std::string* reason ) const
 	// against the cached fragments, so a moved vertex without a rebuild or refit is caught.
 	detail::BuildInput in;
 	in.verts = verts, in.indices = vertIdx, in.getAABB = customGetAABB, in.primCount = triCount;
+	if (isTLAS() && triCount) in.boxes = (const int8_t*)&instList[0].aabbMin, in.boxStride = sizeof( BLASInstance );  // [tlas]
 	struct Item { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
 	uint32_t sp = 0;
 	stack[sp++] = { 0, 0 };

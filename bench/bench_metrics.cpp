@@ -202,9 +202,14 @@ double EPOCost( const TreeView& tree, const tbx::Mesh& mesh, float cTrav, float 
 		if (!( area > 0 )) return 0.0;
 		const bvhvec3 lo = tinybvh::tinybvh_min( tinybvh::tinybvh_min( v[0], v[1] ), v[2] );
 		const bvhvec3 hi = tinybvh::tinybvh_max( tinybvh::tinybvh_max( v[0], v[1] ), v[2] );
-		uint32_t own[4 * ( TINYBVH_MAX_DEPTH + 2 )], owned = 0;  // nodes holding t (usually one root path)
+		// the nodes holding t: one root path, or (spatial splits) the union of the paths of all its
+		// references, sorted for the lookups below
+		thread_local std::vector<uint32_t> own;
+		own.clear();
 		for (uint32_t k = leafCount[t]; k < leafCount[t + 1]; k++)
-			for (uint32_t ni = leafOf[k]; ni != ~0u && owned < sizeof( own ) / sizeof( own[0] ); ni = parent[ni]) own[owned++] = ni;
+			for (uint32_t ni = leafOf[k]; ni != ~0u; ni = parent[ni]) own.push_back( ni );
+		std::sort( own.begin(), own.end() );
+		own.erase( std::unique( own.begin(), own.end() ), own.end() );
 		double sum = 0;
 		uint32_t st[2 * TINYBVH_MAX_DEPTH + 8], sp = 0;
 		st[sp++] = 0;
@@ -213,7 +218,7 @@ double EPOCost( const TreeView& tree, const tbx::Mesh& mesh, float cTrav, float 
 			const uint32_t ni = st[--sp];
 			const BVH::BVHNode& n = tree.nodes[ni];
 			if (!Overlap( n.aabbMin, n.aabbMax, lo, hi )) continue;
-			if (std::find( own, own + owned, ni ) == own + owned)
+			if (!std::binary_search( own.begin(), own.end(), ni ))
 			{
 				const double inside = Contains( n.aabbMin, n.aabbMax, lo, hi ) ? area :
 					PolygonArea( clip, ClipTriangleToBox( v, n.aabbMin, n.aabbMax, clip ) );

@@ -58,6 +58,8 @@ tbt_add_test(test_builders test_builders.cpp)
 # BVH_SoA, BVH_Double (RayEx) and BVH::Intersect256Rays against the plain BVH and the oracle
 tbt_add_test(test_soa test_soa.cpp)
 tbt_add_test(test_double test_double.cpp)
+# TLAS / BLAS instancing against one flattened brute-force scene; IntersectSphere
+tbt_add_test(test_tlas test_tlas.cpp)
 tbt_add_test(test_packets test_packets.cpp)
 # ... and their scalar fallbacks: compiled with TINYBVH_NO_SIMD (own implementation, oracle only)
 add_executable(test_layouts_nosimd test_layouts_nosimd.cpp)

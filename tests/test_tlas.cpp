@@ -1,0 +1,478 @@
+// test_tlas.cpp - TLAS / BLAS instancing ([tlas]): hits through a TLAS against the brute-force oracle
+// over one flattened list of all transformed triangles (random transforms with scale, rotation and
+// mirroring), per BLAS layout, masks, 1 / 2 / 10k instances, empty BLASes, singular transforms,
+// custom geometry under a TLAS, and BVH::IntersectSphere against a brute-force distance.
+#include <cmath>
+#include <cstring>
+
+#include "shapes.h"
+#include "test_common.h"
+
+using namespace tinybvh;
+
+namespace
+{
+
+// A random affine transform: rotation (random axis and angle), scale per axis in [0.3, 2] (one
+// axis mirrored with probability 1/2), translation in [-spread, spread]^3.
+bvhmat4 RandomTransform( tbt::Rng& rng, float spread )
+{
+	float axis[3];
+	tbt::RandomUnit( rng, axis );
+	const double a = rng.Range( 0, 6.2831853f ), c = std::cos( a ), s = std::sin( a ), C = 1 - c;
+	const double x = axis[0], y = axis[1], z = axis[2];
+	const double R[9] = { c + x * x * C, x * y * C - z * s, x * z * C + y * s, y * x * C + z * s, c + y * y * C, y * z * C - x * s,
+		z * x * C - y * s, z * y * C + x * s, c + z * z * C };
+	double S[3] = { rng.Range( 0.3f, 2 ), rng.Range( 0.3f, 2 ), rng.Range( 0.3f, 2 ) };
+	if (rng.Uniform() < 0.5f) S[rng.Below( 3 )] *= -1;  // mirror
+	bvhmat4 m;
+	for (int r = 0; r < 3; r++)
+	{
+		for (int k = 0; k < 3; k++) m[r * 4 + k] = (float)( R[r * 3 + k] * S[k] );
+		m[r * 4 + 3] = rng.Range( -spread, spread );
+	}
+	return m;
+}
+
+// World-space triangles of one instance (transform applied in double, then rounded).
+void AppendTransformed( const std::vector<bvhvec4>& tris, const bvhmat4& m, std::vector<float>& out )
+{
+	for (const bvhvec4& v : tris)
+	{
+		for (int r = 0; r < 3; r++)
+			out.push_back( (float)( (double)m[r * 4] * v.x + (double)m[r * 4 + 1] * v.y + (double)m[r * 4 + 2] * v.z + m[r * 4 + 3] ) );
+		out.push_back( 0 );
+	}
+}
+
+uint32_t InstOf( const Ray& ray )
+{
+#if INST_IDX_BITS == 32
+	return ray.hit.inst;
+#else
+	return ray.hit.prim >> ( 32 - INST_IDX_BITS );
+#endif
+}
+uint32_t PrimOf( const Ray& ray )
+{
+#if INST_IDX_BITS == 32
+	return ray.hit.prim;
+#else
+	return ray.hit.prim & ( ( 1u << ( 32 - INST_IDX_BITS ) ) - 1 );
+#endif
+}
+
+// Random rays through the world box of the instances (origins in a box 1.5x as large).
+std::vector<tbt::ORay> WorldRays( const std::vector<float>& flat, size_t count, uint64_t seed )
+{
+	const tbt::SceneBounds b = tbt::BoundsOf( flat.data(), flat.size() / 12 );
+	return tbt::MakeSceneRays( flat.data(), flat.size() / 12, b, count, seed );
+}
+
+struct Scene
+{
+	std::vector<BLASInstance> inst;
+	std::vector<float> flat;           // transformed triangles of the instances that are traced
+	std::vector<uint32_t> flatInst, flatPrim;
+};
+
+// Traces every ray through the TLAS and compares with the oracle over scene.flat: the same hit or
+// miss, t within tolerance, and (where t agrees) the same instance and primitive, except on the
+// few rays that graze an edge (rounding of the transforms differs between the two): at most 0.2%.
+void CompareWithFlattened( const BVH& tlas, const Scene& scene, const std::vector<tbt::ORay>& rays, uint32_t rayMask = 0xFFFF )
+{
+	const size_t n = scene.flat.size() / 12;
+	tbt::TriangleOracle oracle( scene.flat.data(), n );
+	std::vector<tbt::OHit> expected( rays.size() );
+	oracle.Closest( rays.data(), rays.size(), 1e30f, expected.data() );
+	const tbt::SceneBounds b = tbt::BoundsOf( scene.flat.data(), n );
+	const double tol = 1e-4 * b.extent;
+	size_t bad = 0, hits = 0, occBad = 0;
+	std::string first;
+	for (size_t i = 0; i < rays.size(); i++)
+	{
+		Ray ray = tbt::ToRay( rays[i] );
+		ray.mask = rayMask;
+		tlas.Intersect( ray );
+		const bool libHit = ray.hit.t < 1e30f, oHit = expected[i].prim != tbt::kMiss;
+		bool ok = libHit == oHit;
+		if (ok && libHit)
+		{
+			hits++;
+			ok = std::fabs( ray.hit.t - expected[i].t ) <= tol;
+			const uint32_t p = expected[i].prim;
+			if (ok && ( InstOf( ray ) != scene.flatInst[p] || PrimOf( ray ) != scene.flatPrim[p] ))
+				ok = std::fabs( ray.hit.t - expected[i].t ) <= 1e-6 * b.extent;  // coincident surfaces
+		}
+		if (!ok)
+		{
+			if (bad++ == 0)
+				first = "ray " + std::to_string( i ) + ": lib t " + std::to_string( ray.hit.t ) + " oracle t " +
+					std::to_string( expected[i].t ) + " (oracle prim " + std::to_string( expected[i].prim ) + ")";
+		}
+		// any hit: occluded before the closest hit distance * 1.01, not occluded before * 0.99
+		if (oHit)
+		{
+			Ray a = tbt::ToRay( rays[i], expected[i].t * 1.01f + (float)tol ), c = tbt::ToRay( rays[i], expected[i].t * 0.99f - (float)tol );
+			a.mask = c.mask = rayMask;
+			if (!tlas.IsOccluded( a ) || tlas.IsOccluded( c )) occBad++;
+		}
+		else
+		{
+			Ray a = tbt::ToRay( rays[i] );
+			a.mask = rayMask;
+			if (tlas.IsOccluded( a )) occBad++;
+		}
+	}
+	EXPECT_GT( hits, rays.size() / 20 ) << "too few hits for a meaningful test";
+	EXPECT_LE( bad, rays.size() / 500 ) << bad << " of " << rays.size() << " rays differ; first: " << first;
+	EXPECT_LE( occBad, rays.size() / 500 ) << occBad << " occlusion answers differ";
+}
+
+// n instances of the BLASes in list (instance i uses blas i % list.size(), triangles tris[...]).
+Scene MakeScene( uint32_t n, const std::vector<const std::vector<bvhvec4>*>& tris, uint64_t seed, float spread )
+{
+	Scene s;
+	tbt::Rng rng( seed );
+	for (uint32_t i = 0; i < n; i++)
+	{
+		BLASInstance bi( i % (uint32_t)tris.size() );
+		bi.transform = RandomTransform( rng, spread );
+		s.inst.push_back( bi );
+		const std::vector<bvhvec4>& t = *tris[bi.blasIdx];
+		AppendTransformed( t, bi.transform, s.flat );
+		for (uint32_t p = 0; p < t.size() / 3; p++) s.flatInst.push_back( i ), s.flatPrim.push_back( p );
+	}
+	return s;
+}
+
+std::vector<bvhvec4> ToVec4( const std::vector<float>& f )
+{
+	std::vector<bvhvec4> v( f.size() / 4 );
+	memcpy( v.data(), f.data(), f.size() * sizeof( float ) );
+	return v;
+}
+
+} // namespace
+
+TEST( TLAS, MatchesFlattenedBVH )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	BVH b0, b1;
+	b0.Build( bunny.tris.data(), bunny.triCount );
+	b1.BuildHQ( teapot.tris.data(), teapot.triCount );
+	BVHBase* list[2] = { &b0, &b1 };
+	for (uint32_t n : { 1u, 2u, 17u })
+	{
+		SCOPED_TRACE( "instances " + std::to_string( n ) );
+		Scene s = MakeScene( n, { &bunny.tris, &teapot.tris }, 100 + n, 0.5f * n );
+		BVH tlas;
+		tlas.Build( s.inst.data(), n, list, 2 );
+		EXPECT_STREQ( tlas.LastError(), "" );
+		EXPECT_TRUE( tlas.isTLAS() );
+		EXPECT_FALSE( tlas.Refit() ) << "a TLAS is rebuilt, not refitted";
+		CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 8000 ), n ) );
+	}
+}
+
+TEST( TLAS, EveryBLASLayoutAndInstanceIndex )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	TBT_LOAD_SCENE( dragon, "dragon_lowres" );
+	BVH bvh;
+	BVH_SoA soa;
+	BVH4_CPU b4;
+	BVH8_CPU b8;
+	bvh.Build( bunny.tris.data(), bunny.triCount );
+	soa.Build( dragon.tris.data(), dragon.triCount );
+	b4.Build( bunny.tris.data(), bunny.triCount );
+	b8.Build( dragon.tris.data(), dragon.triCount );
+	BVHBase* list[4] = { &bvh, &soa, &b4, &b8 };
+	Scene s = MakeScene( 12, { &bunny.tris, &dragon.tris, &bunny.tris, &dragon.tris }, 7, 4 );
+	BVH tlas;
+	tlas.Build( s.inst.data(), 12, list, 4 );
+	EXPECT_STREQ( tlas.LastError(), "" );
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 8000 ), 3 ) );
+}
+
+TEST( TLAS, TenThousandInstances )
+{
+	tbt::Shape cube = tbt::GridCube( 1 );  // 12 triangles
+	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
+	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
+	BVH blas;
+	blas.Build( tris.data(), (uint32_t)tris.size() / 3 );
+	BVHBase* list[1] = { &blas };
+	Scene s = MakeScene( 10000, { &tris }, 5, 60 );
+	BVH tlas;
+	tlas.Build( s.inst.data(), 10000, list, 1 );
+	EXPECT_STREQ( tlas.LastError(), "" );
+	EXPECT_TRUE( tbt::ValidBVH( tlas, nullptr, false ) );
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 6000 ), 11 ) );
+}
+
+TEST( TLAS, Masks )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	BVH blas;
+	blas.Build( bunny.tris.data(), bunny.triCount );
+	BVHBase* list[1] = { &blas };
+	Scene all = MakeScene( 16, { &bunny.tris }, 21, 4 );
+	for (uint32_t i = 0; i < 16; i++) all.inst[i].mask = ( i & 1 ) ? 0x2u : 0x1u;
+	BVH tlas;
+	tlas.Build( all.inst.data(), 16, list, 1 );
+	for (uint32_t rayMask : { 1u, 2u })
+	{
+		SCOPED_TRACE( "ray mask " + std::to_string( rayMask ) );
+		Scene sub;  // the oracle sees only the instances whose mask matches
+		const size_t perInst = bunny.tris.size() * 4;
+		for (uint32_t i = 0; i < 16; i++) if (all.inst[i].mask & rayMask)
+		{
+			sub.flat.insert( sub.flat.end(), all.flat.begin() + i * perInst, all.flat.begin() + ( i + 1 ) * perInst );
+			for (uint32_t p = 0; p < bunny.triCount; p++) sub.flatInst.push_back( i ), sub.flatPrim.push_back( p );
+		}
+		CompareWithFlattened( tlas, sub, WorldRays( all.flat, tbt::TestRayCount( 6000 ), rayMask ), rayMask );
+	}
+	// A ray whose mask matches no instance misses everything.
+	const std::vector<tbt::ORay> rays = WorldRays( all.flat, 2000, 9 );
+	for (const tbt::ORay& r : rays)
+	{
+		Ray ray = tbt::ToRay( r );
+		ray.mask = 0x4;
+		tlas.Intersect( ray );
+		ASSERT_EQ( ray.hit.t, 1e30f );
+		ASSERT_FALSE( tlas.IsOccluded( ray ) );
+	}
+}
+
+TEST( TLAS, EmptyBLASAndEmptyTLAS )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	BVH blas, empty;
+	blas.Build( bunny.tris.data(), bunny.triCount );
+	empty.Build( bunny.tris.data(), 0 );
+	BVHBase* list[2] = { &blas, &empty };
+	Scene s = MakeScene( 2, { &bunny.tris }, 3, 1 );
+	s.inst.push_back( BLASInstance( 1 ) );  // the empty BLAS, identity
+	BVH tlas;
+	tlas.Build( s.inst.data(), 3, list, 2 );
+	EXPECT_STREQ( tlas.LastError(), "" ) << "an empty BLAS is legal: it is just never hit";
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 10000 ), 4 ) );
+	// no instances at all: every ray misses
+	BVH none;
+	none.Build( s.inst.data(), 0, list, 2 );
+	Ray ray( bvhvec3( 0, 0, -5 ), bvhvec3( 0, 0, 1 ) );
+	none.Intersect( ray );
+	EXPECT_EQ( ray.hit.t, 1e30f );
+	EXPECT_FALSE( none.IsOccluded( ray ) );
+	// a TLAS rebuilt as a plain BVH is a plain BVH again
+	none.Build( bunny.tris.data(), bunny.triCount );
+	EXPECT_FALSE( none.isTLAS() );
+}
+
+TEST( TLAS, SingularAndBadInstancesRejected )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	BVH blas;
+	blas.Build( bunny.tris.data(), bunny.triCount );
+	BVHBase* list[1] = { &blas };
+	Scene s = MakeScene( 2, { &bunny.tris }, 8, 1 );
+	BLASInstance flat( 0 ), nan( 0 ), badIdx( 5 ), projective( 0 );
+	flat.transform[10] = 0;  // z scale 0: singular
+	nan.transform[3] = std::nanf( "" );
+	projective.transform[14] = 0.5f;
+	for (BLASInstance* b : { &flat, &nan, &badIdx, &projective }) s.inst.push_back( *b );
+	EXPECT_FALSE( flat.Update( &blas ) );
+	EXPECT_FALSE( nan.Update( &blas ) );
+	EXPECT_FALSE( projective.Update( &blas ) );
+	EXPECT_FALSE( badIdx.Update( nullptr ) );
+	BVH tlas;
+	tlas.Build( s.inst.data(), (uint32_t)s.inst.size(), list, 1 );
+	EXPECT_NE( std::string( tlas.LastError() ).find( "4 instance(s) left out (first: 2)" ), std::string::npos ) << tlas.LastError();
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 10000 ), 5 ) );  // only the two good ones
+	// Update's inverse really inverts
+	BLASInstance ok( 0 );
+	tbt::Rng rng( 1 );
+	ok.transform = RandomTransform( rng, 10 );
+	ASSERT_TRUE( ok.Update( &blas ) );
+	for (int r = 0; r < 4; r++) for (int c = 0; c < 4; c++)
+	{
+		double sum = 0;
+		for (int k = 0; k < 4; k++) sum += (double)ok.transform[r * 4 + k] * ok.invTransform[k * 4 + c];
+		EXPECT_NEAR( sum, r == c ? 1.0 : 0.0, 1e-5 );
+	}
+}
+
+#ifndef NO_CUSTOM_GEOMETRY
+namespace
+{
+// Spheres as custom geometry: centre xyz, radius w.
+std::vector<bvhvec4> g_spheres;
+void SphereBox( const unsigned i, bvhvec3& bmin, bvhvec3& bmax )
+{
+	const bvhvec4& s = g_spheres[i];
+	bmin = bvhvec3( s.x - s.w, s.y - s.w, s.z - s.w ), bmax = bvhvec3( s.x + s.w, s.y + s.w, s.z + s.w );
+}
+// Ray/sphere for a ray whose D need not be unit length (in a TLAS it is in object space).
+bool SphereT( const Ray& ray, unsigned i, float& t )
+{
+	const bvhvec4& s = g_spheres[i];
+	const bvhvec3 oc = ray.O - bvhvec3( s );
+	const float a = tinybvh_dot( ray.D, ray.D ), b = tinybvh_dot( oc, ray.D ), c = tinybvh_dot( oc, oc ) - s.w * s.w;
+	const float disc = b * b - a * c;
+	if (disc < 0) return false;
+	const float q = std::sqrt( disc ), t0 = ( -b - q ) / a, t1 = ( -b + q ) / a;
+	t = t0 > 0 ? t0 : t1;
+	return t > 0 && t < ray.hit.t;
+}
+bool SphereIntersect( Ray& ray, const unsigned i )
+{
+	float t;
+	if (!SphereT( ray, i, t )) return false;
+	ray.hit.t = t, ray.hit.u = ray.hit.v = 0, ray.hit.prim = i;
+	return true;
+}
+bool SphereOccluded( const Ray& ray, const unsigned i ) { float t; return SphereT( ray, i, t ); }
+} // namespace
+
+TEST( TLAS, CustomGeometryMixedWithTriangles )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	tbt::Rng rng( 4 );
+	g_spheres.clear();
+	for (int i = 0; i < 50; i++) g_spheres.push_back( bvhvec4( rng.Range( -2, 2 ), rng.Range( -2, 2 ), rng.Range( -2, 2 ), rng.Range( 0.05f, 0.3f ) ) );
+	BVH spheres, tris;
+	spheres.Build( SphereBox, (uint32_t)g_spheres.size() );
+	spheres.customIntersect = SphereIntersect, spheres.customIsOccluded = SphereOccluded;
+	tris.Build( bunny.tris.data(), bunny.triCount );
+	BVHBase* list[2] = { &tris, &spheres };
+	BLASInstance inst[3] = { BLASInstance( 0 ), BLASInstance( 1 ), BLASInstance( 1 ) };
+	inst[1].transform[3] = 5;                                  // translated
+	inst[2].transform[0] = inst[2].transform[5] = inst[2].transform[10] = 2, inst[2].transform[7] = -6;  // scaled by 2
+	BVH tlas;
+	tlas.Build( inst, 3, list, 2 );
+	ASSERT_STREQ( tlas.LastError(), "" );
+	// Brute force: every sphere of both instances in world space, and the bunny.
+	tbt::TriangleOracle oracle( &bunny.tris[0].x, bunny.triCount );
+	size_t sphereHits = 0, bad = 0;
+	const int N = 4000;
+	for (int k = 0; k < N; k++)
+	{
+		const bvhvec3 O( rng.Range( -4, 9 ), rng.Range( -10, 4 ), -12 ), T( rng.Range( -4, 9 ), rng.Range( -10, 4 ), 0 );
+		Ray ray( O, T - O );
+		float best = 1e30f;
+		uint32_t bestInst = ~0u, bestPrim = 0;
+		for (uint32_t j = 1; j < 3; j++) for (uint32_t i = 0; i < g_spheres.size(); i++)
+		{
+			const float sc = inst[j].transform[0];
+			const bvhvec4 s = g_spheres[i];
+			g_spheres.push_back( bvhvec4( s.x * sc + inst[j].transform[3], s.y * sc + inst[j].transform[7], s.z * sc, s.w * sc ) );
+			Ray w = ray;
+			w.hit.t = best;
+			float t;
+			if (SphereT( w, (unsigned)g_spheres.size() - 1, t )) best = t, bestInst = j, bestPrim = i;
+			g_spheres.pop_back();
+		}
+		tbt::ORay o = tbt::MakeORay( O.x, O.y, O.z, ray.D.x, ray.D.y, ray.D.z, false );
+		tbt::OHit th;
+		oracle.Closest( &o, 1, 1e30f, &th, 1 );
+		if (th.prim != tbt::kMiss && th.t < best) best = th.t, bestInst = 0, bestPrim = th.prim;
+		tlas.Intersect( ray );
+		if (bestInst == 1 || bestInst == 2) sphereHits++;
+		if (bestInst == ~0u) { if (ray.hit.t != 1e30f) bad++; continue; }
+		if (std::fabs( ray.hit.t - best ) > 1e-3f * best || InstOf( ray ) != bestInst || PrimOf( ray ) != bestPrim) bad++;
+		Ray occ( O, T - O, best * 1.01f ), free_( O, T - O, best * 0.99f );
+		if (!tlas.IsOccluded( occ ) || tlas.IsOccluded( free_ )) bad++;
+	}
+	EXPECT_GT( sphereHits, (size_t)N / 50 );
+	EXPECT_LE( bad, (size_t)N / 500 );
+}
+#endif
+
+TEST( TLAS, NestedTLAS )
+{
+	// A TLAS can be a BLAS of another TLAS: the outer instance index is reported.
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	BVH blas;
+	blas.Build( bunny.tris.data(), bunny.triCount );
+	BVHBase* list[1] = { &blas };
+	BLASInstance inner[2] = { BLASInstance( 0 ), BLASInstance( 0 ) };
+	inner[1].transform[3] = 3;
+	BVH tlas1;
+	tlas1.Build( inner, 2, list, 1 );
+	BVHBase* list2[1] = { &tlas1 };
+	BLASInstance outer[1] = { BLASInstance( 0 ) };
+	outer[0].transform[7] = 2;
+	BVH tlas2;
+	tlas2.Build( outer, 1, list2, 1 );
+	ASSERT_STREQ( tlas2.LastError(), "" );
+	Ray ray( bvhvec3( 3 + 0.0f, 2.1f, -10 ), bvhvec3( 0, 0, 1 ) ), ref( bvhvec3( 0, 0.1f, -10 ), bvhvec3( 0, 0, 1 ) );
+	tlas2.Intersect( ray );
+	blas.Intersect( ref );
+	ASSERT_LT( ref.hit.t, 1e30f );
+	EXPECT_NEAR( ray.hit.t, ref.hit.t, 1e-4f );
+	EXPECT_EQ( InstOf( ray ), 0u );
+	EXPECT_EQ( PrimOf( ray ), PrimOf( ref ) );
+}
+
+TEST( IntersectSphere, MatchesBruteForceDistance )
+{
+	for (const char* name : { "bunny_lowres", "teapot" })
+	{
+		SCOPED_TRACE( name );
+		TBT_LOAD_SCENE( mesh, name );
+		BVH bvh;
+		bvh.Build( mesh.tris.data(), mesh.triCount );
+		BVH_SoA soa;
+		soa.Build( mesh.tris.data(), mesh.triCount );
+		tbt::Rng rng( 12 );
+		const bvhvec3 ext = mesh.bmax - mesh.bmin;
+		const float diag = tinybvh_length( ext );
+		size_t yes = 0, ambiguous = 0;
+		const int N = 600;
+		for (int k = 0; k < N; k++)
+		{
+			const bvhvec3 p( rng.Range( mesh.bmin.x, mesh.bmax.x ), rng.Range( mesh.bmin.y, mesh.bmax.y ), rng.Range( mesh.bmin.z, mesh.bmax.z ) );
+			const float r = rng.Range( 0, 0.1f ) * diag;
+			// brute force: sample-free exact distance via the same closest-point formula, written
+			// here independently: project on the plane, else the nearest edge
+			double best = 1e300;
+			for (uint32_t i = 0; i < mesh.triCount; i++)
+			{
+				const bvhvec3 a = mesh.tris[i * 3], b = mesh.tris[i * 3 + 1], c = mesh.tris[i * 3 + 2];
+				auto segDist2 = []( const bvhvec3& P, const bvhvec3& A, const bvhvec3& B ) {
+					const bvhvec3 ab = B - A;
+					const double L = tinybvh_dot( ab, ab );
+					double t = L > 0 ? tinybvh_dot( P - A, ab ) / L : 0;
+					t = t < 0 ? 0 : ( t > 1 ? 1 : t );
+					const double dx = A.x + ab.x * t - P.x, dy = A.y + ab.y * t - P.y, dz = A.z + ab.z * t - P.z;
+					return dx * dx + dy * dy + dz * dz;
+				};
+				double d2 = std::min( segDist2( p, a, b ), std::min( segDist2( p, b, c ), segDist2( p, c, a ) ) );
+				const bvhvec3 n = tinybvh_cross( b - a, c - a );
+				const double nn = tinybvh_dot( n, n );
+				if (nn > 0)
+				{
+					const double h = tinybvh_dot( p - a, n ) / std::sqrt( nn );  // signed plane distance
+					const bvhvec3 q = p - n * (float)( h / std::sqrt( nn ) );   // projection
+					const bool inside = tinybvh_dot( tinybvh_cross( b - a, q - a ), n ) >= 0 && tinybvh_dot( tinybvh_cross( c - b, q - b ), n ) >= 0 &&
+						tinybvh_dot( tinybvh_cross( a - c, q - c ), n ) >= 0;
+					if (inside) d2 = std::min( d2, h * h );
+				}
+				best = std::min( best, d2 );
+			}
+			const double d = std::sqrt( best );
+			if (std::fabs( d - r ) < 1e-4 * diag) { ambiguous++; continue; }
+			const bool expect = d <= r;
+			yes += expect;
+			ASSERT_EQ( bvh.IntersectSphere( p, r ), expect ) << "sphere " << k << " distance " << d << " radius " << r;
+			ASSERT_EQ( soa.bvh.IntersectSphere( p, r ), expect );
+		}
+		EXPECT_GT( yes, (size_t)N / 10 );
+		EXPECT_LT( yes, (size_t)N * 9 / 10 );
+		EXPECT_LT( ambiguous, (size_t)N / 20 );
+	}
+	BVH empty;
+	EXPECT_FALSE( empty.IntersectSphere( bvhvec3( 0, 0, 0 ), 1e9f ) );
+}
