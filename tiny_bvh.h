@@ -700,6 +700,11 @@ typedef BLASInstanceEx InstanceEx;
 namespace detail {
 int32_t TLASIntersect( const BVH& tlas, Ray& ray );          // [tlas]: what BVH::Intersect runs for a TLAS
 bool TLASIsOccluded( const BVH& tlas, const Ray& ray );
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+int32_t TLASIntersect( const BVH_Double& tlas, RayEx& ray );
+bool TLASIsOccluded( const BVH_Double& tlas, const RayEx& ray );
+void InstanceBoxEx( const unsigned i, bvhdbl3& bmin, bvhdbl3& bmax );  // the double TLAS's box input
+#endif
 // INST_IDX_BITS is ABI (the layout of Intersection): every translation unit references the check
 // symbol of its own value, which only the implementation defines, so units built with a different
 // value fail to link instead of misreading hits.
@@ -1050,6 +1055,9 @@ public:
 	/// (same contract as BVH's, with RayEx).
 	bool Build( void ( *getAABB )( const unsigned i, bvhdbl3& bmin, bvhdbl3& bmax ), uint32_t primCount );
 #endif
+	/// Double-precision TLAS over instances of BVH_Doubles ([tlas]); as BVH's TLAS build (arrays
+	/// borrowed; rejected instances reported through LastError). ray.hit.inst holds the instance.
+	bool Build( BLASInstanceEx* instances, uint64_t instCount, BVH_Double** blasList, uint64_t blasCount );
 	/// Closest hit into ray.hit (0 < t < ray.hit.t); returns the number of nodes visited.
 	int32_t Intersect( RayEx& ray ) const;
 	/// True if any primitive is hit at 0 < t < ray.hit.t.
@@ -1066,6 +1074,10 @@ public:
 	bool (*customIntersect)( RayEx&, const unsigned ) = nullptr;
 	bool (*customIsOccluded)( const RayEx&, const unsigned ) = nullptr;
 	void ( *customGetAABB )( const unsigned, bvhdbl3&, bvhdbl3& ) = nullptr;
+	BLASInstanceEx* instList = nullptr;      // TLAS: the instances (borrowed)
+	BVH_Double** blasList = nullptr;         // TLAS: the BLASes (borrowed)
+	uint64_t blasCount = 0;
+	bool isTLAS() const { return instList && customGetAABB == detail::InstanceBoxEx; }  // a later Build ends it
 private:
 	bool BuildFrom( uint32_t primCount );    // the shared build of both overloads
 	void Release();
@@ -4980,20 +4992,23 @@ static const float kPacketWiden = 1.000001f;
 // Interval arithmetic over the packet: every ray's entry is at least the largest lower bound of
 // the per-axis entries, every exit at most the smallest upper bound of the exits; products of one
 // float with the extreme rD are exact bounds because rounding is monotonic.
-inline bool PacketMissesBox( const Packet256& P, const float* b )
+inline bool IntervalMissesBox( const float o[3], const float rmin[3], const float rmax[3], const float* b )
 {
-	if (!P.interval) return false;
-	const float o[3] = { P.ox, P.oy, P.oz };
 	float lo = 0, hi = kMiss;
 	for (int a = 0; a < 3; a++)
 	{
 		const float d0 = b[a] - o[a], d1 = b[a + 4] - o[a];
-		const float p0 = d0 * P.rmin[a], p1 = d0 * P.rmax[a], p2 = d1 * P.rmin[a], p3 = d1 * P.rmax[a];
+		const float p0 = d0 * rmin[a], p1 = d0 * rmax[a], p2 = d1 * rmin[a], p3 = d1 * rmax[a];
 		const float entry = std::min( std::min( p0, p1 ), std::min( p2, p3 ) );  // lower bound of min(t0, t1)
 		const float exit = std::max( std::max( p0, p1 ), std::max( p2, p3 ) );   // upper bound of max(t0, t1)
 		lo = std::max( lo, entry ), hi = std::min( hi, exit );
 	}
 	return lo > hi * kPacketWiden;
+}
+inline bool PacketMissesBox( const Packet256& P, const float* b )
+{
+	const float o[3] = { P.ox, P.oy, P.oz };
+	return P.interval && IntervalMissesBox( o, P.rmin, P.rmax, b );
 }
 
 // Which of the 8 rays g .. g + 7 hit box b ([min xyz, -, max xyz]) with entry <= their tmax.
@@ -5129,6 +5144,20 @@ void BVH::Intersect256Rays( Ray* first ) const
 	bool coherent = bvhNode && idxCount > 0 && !customGetAABB;
 	for (uint32_t i = 1; i < 256 && coherent; i++)
 		coherent = first[i].O.x == first[0].O.x && first[i].O.y == first[0].O.y && first[i].O.z == first[0].O.z;
+	if (coherent)
+	{
+		// A packet that misses the root box as a whole is done before any per-ray setup.
+		const float o[3] = { first[0].O.x, first[0].O.y, first[0].O.z };
+		float rmin[3] = { detail::kMiss, detail::kMiss, detail::kMiss }, rmax[3] = { -detail::kMiss, -detail::kMiss, -detail::kMiss };
+		bool finite = true;
+		for (uint32_t i = 0; i < 256; i++)
+		{
+			const float rd[3] = { first[i].rD.x, first[i].rD.y, first[i].rD.z };
+			for (int a = 0; a < 3; a++) rmin[a] = std::min( rmin[a], rd[a] ), rmax[a] = std::max( rmax[a], rd[a] );
+			finite = finite && detail::Finite3( first[i].rD ) && detail::Finite3( first[i].D );
+		}
+		if (finite && detail::Finite3( first[0].O ) && detail::IntervalMissesBox( o, rmin, rmax, &bvhNode[0].aabbMin.x )) return;
+	}
 	// The packet state is 26 KB: from the context rather than the caller's stack.
 	detail::Packet256* heap = coherent ? (detail::Packet256*)context.malloc( sizeof( detail::Packet256 ), context.userdata ) : nullptr;
 	if (!heap)  // different origins, custom geometry, an empty tree or no memory: one ray at a time
@@ -5490,11 +5519,13 @@ bool BVH_Double::BuildFrom( uint32_t primCount )
 
 int32_t BVH_Double::Intersect( RayEx& ray ) const
 {
+	if (instList && isTLAS()) return detail::TLASIntersect( *this, ray );  // [tlas]
 	return detail::ClosestHit( *this, detail::DoubleFetch{ verts, primIdx }, detail::DoubleTree{ bvhNode, primIdx }, ray );
 }
 
 bool BVH_Double::IsOccluded( const RayEx& ray ) const
 {
+	if (instList && isTLAS()) return detail::TLASIsOccluded( *this, ray );  // [tlas]
 	return detail::AnyHit( *this, detail::DoubleFetch{ verts, primIdx }, detail::DoubleTree{ bvhNode, primIdx }, ray );
 }
 
@@ -6293,32 +6324,63 @@ inline void SetInstance( Intersection& hit, uint32_t inst )
 #endif
 }
 
-// Closest hit (out: the hit record to improve) or any hit (out unused) through a TLAS. The object
-// space ray keeps the transformed, unnormalised direction, so its t is the world t.
-template <bool ANY_HIT> inline int32_t TraverseTLAS( const BVH& tlas, const Ray& ray, Intersection* out, bool& found )
+// The ray in an instance's object space: O and D through invTransform, D not renormalised (so t is
+// the world t), rD recomputed. Float (BLASInstance) and double (BLASInstanceEx).
+inline Ray ObjectRay( const Ray& ray, const BLASInstance& b, uint32_t i )
 {
+	Ray r;
+	r.O = tinybvh_transform_point( ray.O, b.invTransform ), r.D = tinybvh_transform_vector( ray.D, b.invTransform );
+	r.rD = bvhvec3( 1.0f / r.D.x, 1.0f / r.D.y, 1.0f / r.D.z );
+	r.mask = ray.mask, r.instIdx = INST_IDX_BITS == 32 ? i : i << ( ( 32 - INST_IDX_BITS ) & 31 );
+	return r;
+}
+template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVHBase* blas, Ray& r )
+{
+	if (ANY_HIT) return VisitBLAS( blas, false, [&]( const auto& l ) { return l.IsOccluded( r ); } );
+	return VisitBLAS( blas, 0, [&]( const auto& l ) { return l.Intersect( r ); } );
+}
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+inline RayEx ObjectRay( const RayEx& ray, const BLASInstanceEx& b, uint32_t i )
+{
+	const double* m = b.invTransform;
+	RayEx r;
+	const bvhdbl3 &o = ray.O, &d = ray.D;
+	r.O = bvhdbl3( m[0] * o.x + m[1] * o.y + m[2] * o.z + m[3], m[4] * o.x + m[5] * o.y + m[6] * o.z + m[7], m[8] * o.x + m[9] * o.y + m[10] * o.z + m[11] );
+	r.D = bvhdbl3( m[0] * d.x + m[1] * d.y + m[2] * d.z, m[4] * d.x + m[5] * d.y + m[6] * d.z, m[8] * d.x + m[9] * d.y + m[10] * d.z );
+	r.rD = bvhdbl3( 1.0 / r.D.x, 1.0 / r.D.y, 1.0 / r.D.z );
+	r.mask = ray.mask, r.instIdx = i;
+	return r;
+}
+template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVH_Double* blas, RayEx& r )
+{
+	return ANY_HIT ? (int32_t)blas->IsOccluded( r ) : blas->Intersect( r );
+}
+inline void SetInstance( IntersectionEx& hit, uint32_t inst ) { hit.inst = inst; }
+#endif
+
+// Closest hit (out: the hit record to improve) or any hit (out unused) through a TLAS (BVH or
+// BVH_Double, with tree its node reader); the instance test is the "primitive" test of the loop.
+template <bool ANY_HIT, class TLAS, class Tree, class RayT> inline int32_t TraverseTLAS( const TLAS& tlas, const Tree& tree,
+	const RayT& ray, decltype( RayT::hit )* out, bool& found )
+{
+	typedef decltype( ray.hit.t ) R;
 	found = false;
-	RayQuery q;
+	typename QueryFor<RayT>::type q;
 	if (!tlas.bvhNode || tlas.idxCount == 0 || !SetupQuery( ray, q )) return 0;
-	float tmax = ray.hit.t;
+	R tmax = ray.hit.t;
 	int32_t blasSteps = 0;
-	const BLASInstance* inst = tlas.instList;
-	BVHBase* const* blas = tlas.blasList;
 	const uint32_t* primIdx = tlas.primIdx;
-	const int32_t steps = TraverseTree<ANY_HIT>( BVHTree{ { tlas.bvhNode, primIdx } }, q, tmax, [&]( uint32_t ref, float& t ) {
+	const int32_t steps = TraverseTree<ANY_HIT>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
 		const uint32_t i = primIdx[ref];
-		const BLASInstance& b = inst[i];
+		const auto& b = tlas.instList[i];
 		if (!( b.mask & ray.mask )) return false;
-		Ray r;
-		r.O = tinybvh_transform_point( ray.O, b.invTransform ), r.D = tinybvh_transform_vector( ray.D, b.invTransform );
-		r.rD = bvhvec3( 1.0f / r.D.x, 1.0f / r.D.y, 1.0f / r.D.z );
-		r.mask = ray.mask, r.hit = ANY_HIT ? ray.hit : *out, r.hit.t = t;
-		r.instIdx = INST_IDX_BITS == 32 ? i : i << ( ( 32 - INST_IDX_BITS ) & 31 );
-		if (ANY_HIT) return VisitBLAS( blas[b.blasIdx], false, [&]( const auto& l ) { return l.IsOccluded( r ); } );
-		blasSteps += VisitBLAS( blas[b.blasIdx], 0, [&]( const auto& l ) { return l.Intersect( r ); } );
+		RayT r = ObjectRay( ray, b, i );
+		r.hit = ANY_HIT ? ray.hit : *out, r.hit.t = t;
+		if (ANY_HIT) return TraceBLAS<true>( tlas.blasList[b.blasIdx], r ) != 0;
+		blasSteps += TraceBLAS<false>( tlas.blasList[b.blasIdx], r );
 		if (!( r.hit.t < t )) return false;
 		*out = r.hit, t = r.hit.t;
-		SetInstance( *out, i );
+		SetInstance( *out, i );  // also for custom-geometry BLASes, whose callbacks write hit themselves
 		return true;
 	}, found );
 	return steps + blasSteps;
@@ -6327,15 +6389,39 @@ template <bool ANY_HIT> inline int32_t TraverseTLAS( const BVH& tlas, const Ray&
 int32_t TLASIntersect( const BVH& tlas, Ray& ray )
 {
 	bool found;
-	return TraverseTLAS<false>( tlas, ray, &ray.hit, found );
+	return TraverseTLAS<false>( tlas, BVHTree{ { tlas.bvhNode, tlas.primIdx } }, ray, &ray.hit, found );
 }
 
 bool TLASIsOccluded( const BVH& tlas, const Ray& ray )
 {
 	bool found;
-	TraverseTLAS<true>( tlas, ray, nullptr, found );
+	TraverseTLAS<true>( tlas, BVHTree{ { tlas.bvhNode, tlas.primIdx } }, ray, (Intersection*)nullptr, found );
 	return found;
 }
+
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+int32_t TLASIntersect( const BVH_Double& tlas, RayEx& ray )
+{
+	bool found;
+	return TraverseTLAS<false>( tlas, DoubleTree{ tlas.bvhNode, tlas.primIdx }, ray, &ray.hit, found );
+}
+
+bool TLASIsOccluded( const BVH_Double& tlas, const RayEx& ray )
+{
+	bool found;
+	TraverseTLAS<true>( tlas, DoubleTree{ tlas.bvhNode, tlas.primIdx }, ray, (IntersectionEx*)nullptr, found );
+	return found;
+}
+
+// BVH_Double builds from a box callback without user data: the double TLAS build hands its instances
+// to the callback through this (per thread: BuildFrom asks for the boxes on the calling thread).
+static thread_local const BLASInstanceEx* instancesBeingBuilt = nullptr;
+void InstanceBoxEx( const unsigned i, bvhdbl3& bmin, bvhdbl3& bmax )
+{
+	if (instancesBeingBuilt) bmin = instancesBeingBuilt[i].aabbMin, bmax = instancesBeingBuilt[i].aabbMax;
+	else bmin = bvhdbl3( 1e300, 1e300, 1e300 ), bmax = bvhdbl3( -1e300, -1e300, -1e300 );  // outside a build: unusable
+}
+#endif
 
 // IntersectSphere's vector (bvhdbl3 may be compiled out by NO_DOUBLE_PRECISION_SUPPORT).
 struct Dbl3 { double x, y, z; };
@@ -6412,6 +6498,41 @@ void BVH::Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, 
 	else if (rejected) snprintf( msg, sizeof( msg ), "BVH::Build (TLAS): %u instance(s) left out (first: %u): singular or non-affine transform, bad blasIdx, or unsupported BLAS layout",
 		rejected.load(), firstRejected.load() ), Fail( msg );
 }
+
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+bool BLASInstanceEx::Update( const BVH_Double* blas )
+{
+	aabbMin = bvhdbl3( 1e300, 1e300, 1e300 ), aabbMax = bvhdbl3( -1e300, -1e300, -1e300 );
+	if (!blas || !detail::InvertAffine( transform, invTransform )) return false;
+	if (blas->idxCount == 0 || !( blas->aabbMinEx.x <= blas->aabbMaxEx.x )) return true;  // empty BLAS: never hit
+	detail::TransformBox( transform, blas->aabbMinEx, blas->aabbMaxEx, aabbMin, aabbMax );
+	return true;
+}
+
+bool BVH_Double::Build( BLASInstanceEx* instances, uint64_t instCount, BVH_Double** blases, uint64_t count )
+{
+	uint32_t rejected = 0, firstRejected = 0;
+	if (!instances || !blases || instCount > 0x7fffffffu) instCount = 0;
+	for (uint64_t i = 0; i < instCount; i++)
+		if (!instances[i].Update( instances[i].blasIdx < count ? blases[instances[i].blasIdx] : nullptr ))
+			if (rejected++ == 0) firstRejected = (uint32_t)i;
+	verts = nullptr, customGetAABB = detail::InstanceBoxEx;
+	detail::instancesBeingBuilt = instances;
+	const bool ok = BuildFrom( (uint32_t)instCount );
+	detail::instancesBeingBuilt = nullptr;
+	instList = instances ? instances : (BLASInstanceEx*)this;  // non-null: an empty TLAS is still a TLAS
+	blasList = blases, blasCount = count;
+	if (!ok) return false;
+	if (rejected)
+	{
+		char msg[160];
+		snprintf( msg, sizeof( msg ), "BVH_Double::Build (TLAS): %u instance(s) left out (first: %u): singular or non-affine transform, or bad blasIdx",
+			rejected, firstRejected );
+		Fail( msg );
+	}
+	return true;
+}
+#endif
 
 bool BVH::IntersectSphere( const bvhvec3& pos, const float r ) const
 {

@@ -26,6 +26,21 @@ add_test(NAME example_renderer_missing_scene
 set_tests_properties(example_minimal example_renderer example_renderer_missing_scene PROPERTIES
   LABELS "examples" TIMEOUT 120)
 
+# Instancing ([tlas]): anim (static BuildHQ scene + animated bunny instances, TLAS every frame, one
+# refitted BLAS), custom (custom-geometry spheres and triangles under one TLAS), collide
+# (IntersectSphere), anim_double (the anim scene at 1e7 from the origin in double precision).
+# Headless: each test writes its PNG(s) into the build folder.
+foreach(_ex anim custom collide anim_double)
+  add_executable(${_ex} ${_ex}/${_ex}.cpp)
+  target_link_libraries(${_ex} PRIVATE tbx_common)
+  target_compile_options(${_ex} PRIVATE ${_tbx_example_warnings})
+endforeach()
+add_test(NAME example_anim COMMAND anim --frames 2 --width 160 --height 100 --out ${CMAKE_CURRENT_BINARY_DIR}/anim_test)
+add_test(NAME example_custom COMMAND custom --width 160 --height 120 --out ${CMAKE_CURRENT_BINARY_DIR}/custom_test.png)
+add_test(NAME example_collide COMMAND collide --steps 100 --width 200 --height 100 --out ${CMAKE_CURRENT_BINARY_DIR}/collide_test.png)
+add_test(NAME example_anim_double COMMAND anim_double --frames 2 --width 160 --height 100 --out ${CMAKE_CURRENT_BINARY_DIR}/anim_double_test)
+set_tests_properties(example_anim example_custom example_collide example_anim_double PROPERTIES LABELS "examples" TIMEOUT 300)
+
 # voxel: the voxel renderer of the voxel series (parts 1-6), headless and in a window; see voxel/.
 add_subdirectory(voxel)
 

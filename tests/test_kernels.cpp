@@ -239,6 +239,22 @@ TEST( Kernels, BuildLogNamesFileAndLine )
 	EXPECT_EQ( checked, 2 );
 }
 
+// $TINYBVH_CL_DEVICE picks a device by a part of its name, and says so when none matches.
+TEST( Kernels, DeviceChoiceByName )
+{
+	TBT_NEED_OPENCL();
+	const std::string name = Shared().dev.name;
+	setenv( "TINYBVH_CL_DEVICE", "no-such-opencl-device", 1 );
+	tinybvh_cl::Device none;
+	EXPECT_FALSE( none.Open() );
+	EXPECT_NE( none.error.find( "no OpenCL device matches" ), std::string::npos ) << none.error;
+	setenv( "TINYBVH_CL_DEVICE", name.substr( 0, std::min<size_t>( name.size(), 6 ) ).c_str(), 1 );
+	tinybvh_cl::Device picked;
+	EXPECT_TRUE( picked.Open() ) << picked.error;
+	EXPECT_EQ( picked.name.substr( 0, 6 ), name.substr( 0, 6 ) );
+	unsetenv( "TINYBVH_CL_DEVICE" );
+}
+
 // $TINYBVH_CL_CACHE: the second build loads the binary the first stored, and its kernels work.
 TEST( Kernels, ProgramBinaryCache )
 {

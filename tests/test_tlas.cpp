@@ -476,3 +476,61 @@ TEST( IntersectSphere, MatchesBruteForceDistance )
 	BVH empty;
 	EXPECT_FALSE( empty.IntersectSphere( bvhvec3( 0, 0, 0 ), 1e9f ) );
 }
+
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+TEST( TLAS, DoubleTLASAtLargeOffset )
+{
+	// Instances of double BLASes placed 1e7 from the origin: the hits (t, instance, prim) equal those
+	// of the same scene at the origin (float TLAS as the reference), where float at 1e7 has a
+	// spacing of 1 unit, far coarser than the bunny (size ~0.15).
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	std::vector<bvhdbl3> dv( bunny.tris.size() );
+	for (size_t i = 0; i < dv.size(); i++) dv[i] = bvhdbl3( bunny.tris[i].x, bunny.tris[i].y, bunny.tris[i].z );
+	BVH_Double blasD, emptyD;
+	ASSERT_TRUE( blasD.Build( dv.data(), bunny.triCount ) );
+	emptyD.Build( dv.data(), 0 );
+	BVH blasF;
+	blasF.Build( bunny.tris.data(), bunny.triCount );
+	BVHBase* listF[1] = { &blasF };
+	BVH_Double* listD[2] = { &blasD, &emptyD };
+	const double offset = 1e7;
+	Scene s = MakeScene( 9, { &bunny.tris }, 31, 0.6f );
+	std::vector<BLASInstanceEx> instD( 10 );
+	for (uint32_t i = 0; i < 9; i++)
+	{
+		for (int k = 0; k < 16; k++) instD[i].transform[k] = s.inst[i].transform[k];
+		instD[i].transform[3] += offset, instD[i].transform[7] += offset, instD[i].transform[11] -= offset;
+	}
+	instD[9].blasIdx = 1;  // an empty BLAS
+	BVH tlasF;
+	tlasF.Build( s.inst.data(), 9, listF, 1 );
+	BVH_Double tlasD;
+	ASSERT_TRUE( tlasD.Build( instD.data(), 10, listD, 2 ) );
+	EXPECT_STREQ( tlasD.LastError(), "" );
+	EXPECT_TRUE( tlasD.isTLAS() );
+	const std::vector<tbt::ORay> rays = WorldRays( s.flat, tbt::TestRayCount( 6000 ), 2 );
+	size_t hits = 0, bad = 0;
+	for (const tbt::ORay& r : rays)
+	{
+		Ray f = tbt::ToRay( r );
+		tlasF.Intersect( f );
+		RayEx d( bvhdbl3( r.o[0] + offset, r.o[1] + offset, r.o[2] - offset ), bvhdbl3( r.d[0], r.d[1], r.d[2] ) );
+		tlasD.Intersect( d );
+		const bool fh = f.hit.t < 1e30f, dh = d.hit.t < 1e300;
+		hits += fh;
+		if (fh != dh) { bad++; continue; }
+		if (fh && ( std::fabs( f.hit.t - d.hit.t ) > 1e-4 || d.hit.inst != InstOf( f ) || d.hit.prim != PrimOf( f ) )) bad++;
+		if (fh)
+		{
+			RayEx o( d.O, d.D, d.hit.t * 1.001 ), n( d.O, d.D, d.hit.t * 0.999 );
+			if (!tlasD.IsOccluded( o ) || tlasD.IsOccluded( n )) bad++;
+		}
+	}
+	EXPECT_GT( hits, rays.size() / 20 );
+	EXPECT_LE( bad, rays.size() / 500 );
+	// singular instance rejected
+	instD[0].transform[0] = instD[0].transform[1] = instD[0].transform[2] = 0;
+	tlasD.Build( instD.data(), 10, listD, 2 );
+	EXPECT_NE( std::string( tlasD.LastError() ).find( "1 instance(s) left out (first: 0)" ), std::string::npos ) << tlasD.LastError();
+}
+#endif
