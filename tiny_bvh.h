@@ -21,6 +21,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [ray]           Intersection, Ray (and IntersectionEx, RayEx for double precision)
     [layout.base]   BVHBase: what every layout shares (costs, bounds, context, last error)
     [layout.bvh]    BVH: the canonical binary BVH (32-byte node) every builder produces
+    [layout.tlas]   BLASInstance, BLASInstanceEx (InstanceEx): instances for a TLAS; the INST_IDX_BITS link check
     [layout.verbose] BVH_Verbose: binary BVH with parent pointers, for the optimizer and leaf ops
     [layout.mbvh]   MBVH<M>: M-wide tree collapsed from a BVH; every wide layout converts from it
     [layout.soa]    BVH_SoA: binary BVH with both child boxes in SIMD-friendly SoA form
@@ -50,6 +51,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [trav.wide]     MBVH, BVH4_CPU and BVH8_CPU traversal
     [trav.gpu]      traversal of the GPU layouts, shared with the OpenCL kernels (kernels/), and
                     their CPU Intersect / IsOccluded that run the same code
+    [tlas]          TLAS build and traversal (float and double), the BLAS layout dispatch, IntersectSphere
     [stats]         SAHCost, EPOCost, NodeCount, LeafCount, PrimCount, Validate
     [io]            Save / Load: the versioned binary file format
 
@@ -65,7 +67,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     HQBVHBINS        8      bins of the spatial-split builder (default for BVH::hqbvhbins); its object
                             splits bin like Build (TINYBVH_TOP_BINS above TINYBVH_TOP_BINS_ABOVE)
     INST_IDX_BITS    32     ABI. 32: Intersection has a separate 'inst' field. Less: the instance index
-                            sits in the top INST_IDX_BITS bits of 'prim'.
+                            sits in the top INST_IDX_BITS bits of 'prim'. Checked: a unit built
+                            with another value than the implementation fails to link ([layout.tlas]).
     NO_DOUBLE_PRECISION_SUPPORT   no bvhdbl3 / RayEx / IntersectionEx (a custom math lib then needs no
                                   double vector type)
     NO_INDEXED_GEOMETRY           indexed Build overloads unavailable; traversal has no index branch
@@ -125,6 +128,11 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH_GPU / BVH4_GPU / BVH8_CWBVH::Build / BuildHQ / BuildAVX / ConvertFrom(bvh or MBVH) / Intersect /
         IsOccluded (CPU reference of the OpenCL kernels in kernels/; same code); BVH8_CWBVH::Save / Load
     BVH::SAHCost(node)  NodeCount()  LeafCount()  PrimCount(node)  Validate(&why)
+    BVH::Build(instances, n, blasList, m)  TLAS over BLASInstances of BVH / BVH_SoA / BVH4_CPU / BVH8_CPU /
+                                     custom-geometry BVH / TLAS BLASes; traced by Intersect / IsOccluded
+    BLASInstance::Update(blas)       inverse + world box (the TLAS build calls it); false if singular
+    BVH_Double::Build(instancesEx, n, blasList, m)   double TLAS over BVH_Double BLASes (RayEx)
+    BVH::IntersectSphere(pos, r)     true if a triangle lies within r of pos (also soa.bvh / wide .bvh)
     BVHBase::LastError()             the message of the last failure of this object ("" if none)
     BVH::EPOCost()                   end-point overlap metric (Aila, Karras, Laine 2013)
     BVH::Refit()                     new boxes after the vertices moved (see "Animated geometry")
@@ -1381,6 +1389,7 @@ void BVH::CopySettings( const BVH& other )
 	hqHalfBins = other.hqHalfBins, hqSlack = other.hqSlack, useFullSweep = other.useFullSweep, refittable = other.refittable;
 	customIntersect = other.customIntersect, customIsOccluded = other.customIsOccluded;
 	customGetAABB = other.customGetAABB;
+	instList = other.instList, blasList = other.blasList, blasCount = other.blasCount;  // [tlas]: borrowed, like verts
 }
 
 void BVH::CopyFrom( const BVH& other )
@@ -5853,14 +5862,32 @@ TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
 // blocks and returns true on a hit closer than tmax, which it lowers.
 template <bool ANY_HIT, int W, class LeafTest>
-inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, float& tmax, LeafTest&& leaf, bool& found )
+inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, float& tmaxRef, LeafTest&& leaf, bool& found )
 {
 	typedef WideCPU<W> T;
+	// Local copies: kept in registers (through the references they would be reloaded after every
+	// store to the stack, which may alias them).
+	const WideQuery<W> w = wRef;
+	const typename T::Node* const nodes = tree.node;
+	float tmax = tmaxRef;
+	struct WriteBack { float& to; const float& from; ~WriteBack() { to = from; } } writeBack{ tmaxRef, tmax };
 	struct Entry { uint32_t node; float dist; } stack[TINYBVH_MAX_DEPTH * W + 1];
 	uint32_t sp = 0, node = 0;
 	int32_t steps = 0;
 	found = false;
 	alignas( 64 ) float dist[W];
+	// A pushed child is fetched into the cache while the nearer one is traversed: the traversal is
+	// bound by the latency of node and leaf loads (perf on samurai_monastry: the hottest
+	// instructions are the first loads of a node and of a leaf block).
+	auto fetch = [&]( uint32_t ref ) {
+#if defined( __GNUC__ ) || defined( __clang__ )
+		const char* p = ( ref & T::LEAF_BIT ) ? (const char*)( tree.block + ( ref & ~T::LEAF_BIT ) ) : (const char*)( nodes + ref );
+		__builtin_prefetch( p ), __builtin_prefetch( p + 64 ), __builtin_prefetch( p + 128 );
+		if (W == 8) __builtin_prefetch( p + 192 );
+#else
+		(void)ref;
+#endif
+	};
 	while (true)
 	{
 		steps++;
@@ -5874,7 +5901,7 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, floa
 			if (!Pop( stack, sp, node, tmax )) break;
 			continue;
 		}
-		const typename T::Node& n = tree.node[node];  // descend
+		const typename T::Node& n = nodes[node];  // descend
 		uint32_t mask = WideBoxes<W>( n, w, tmax, dist );
 		if (mask == 0)
 		{
@@ -5891,6 +5918,7 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, floa
 			const bool swap = dist[c1] < dist[c0];
 			const uint32_t nearC = swap ? c1 : c0, farC = swap ? c0 : c1;
 			stack[sp++] = { n.child[farC], dist[farC] };
+			fetch( n.child[farC] );
 			node = n.child[nearC];
 			continue;
 		}
@@ -5904,6 +5932,7 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& w, floa
 			uint32_t j = sp++;
 			while (j > base && stack[j - 1].dist < d) stack[j] = stack[j - 1], j--;
 			stack[j] = { n.child[i], d };
+			fetch( n.child[i] );
 		} while (mask);
 		node = stack[--sp].node;
 	}

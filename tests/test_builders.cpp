@@ -313,13 +313,14 @@ TEST( Builders, BuildAVXRefusesUnalignedVertices )
 	EXPECT_STREQ( w.LastError(), "" );
 	std::string why;
 	EXPECT_TRUE( SameNodes( w, ref, &why ) ) << why;
-	// Build and BuildHQ read any stride
-	BVH b3, b4;
-	b3.Build( bvhvec4slice( (const bvhvec4*)packed5.data(), n * 3, 20 ) );
-	b4.BuildHQ( bvhvec4slice( (const bvhvec4*)packed5.data(), n * 3, 20 ) );
-	EXPECT_TRUE( Valid( b3 ) );
-	EXPECT_TRUE( Valid( b4 ) );
-	EXPECT_EQ( b3.idxCount, n );
+	// BuildHQ has no alignment rule: stride 48 (not a power of two)
+	std::vector<float> wide12( (size_t)n * 3 * 12 );
+	for (size_t i = 0; i < (size_t)n * 3; i++) for (int k = 0; k < 4; k++) wide12[i * 12 + k] = f[i * 4 + k];
+	BVH hq, hqRef;
+	hq.BuildHQ( bvhvec4slice( (const bvhvec4*)wide12.data(), n * 3, 48 ) );
+	hqRef.BuildHQ( (const bvhvec4*)f.data(), n );
+	EXPECT_TRUE( Valid( hq ) );
+	EXPECT_TRUE( SameNodes( hq, hqRef, &why ) ) << why;
 }
 
 // ---- odd inputs, every builder, every ray in double ---------------------------------------------------

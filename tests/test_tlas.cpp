@@ -2,6 +2,7 @@
 // over one flattened list of all transformed triangles (random transforms with scale, rotation and
 // mirroring), per BLAS layout, masks, 1 / 2 / 10k instances, empty BLASes, singular transforms,
 // custom geometry under a TLAS, and BVH::IntersectSphere against a brute-force distance.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -44,6 +45,9 @@ void AppendTransformed( const std::vector<bvhvec4>& tris, const bvhmat4& m, std:
 		out.push_back( 0 );
 	}
 }
+
+// The ray counts below are already small; TINYBVH_TEST_RAYS (the sanitizer run) may only lower them.
+uint32_t RayCount( uint32_t n ) { return std::min( tbt::TestRayCount( n ), n ); }
 
 uint32_t InstOf( const Ray& ray )
 {
@@ -172,7 +176,7 @@ TEST( TLAS, MatchesFlattenedBVH )
 		EXPECT_STREQ( tlas.LastError(), "" );
 		EXPECT_TRUE( tlas.isTLAS() );
 		EXPECT_FALSE( tlas.Refit() ) << "a TLAS is rebuilt, not refitted";
-		CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 8000 ), n ) );
+		CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 8000 ), n ) );
 	}
 }
 
@@ -193,7 +197,7 @@ TEST( TLAS, EveryBLASLayoutAndInstanceIndex )
 	BVH tlas;
 	tlas.Build( s.inst.data(), 12, list, 4 );
 	EXPECT_STREQ( tlas.LastError(), "" );
-	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 8000 ), 3 ) );
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 8000 ), 3 ) );
 }
 
 TEST( TLAS, TenThousandInstances )
@@ -209,7 +213,7 @@ TEST( TLAS, TenThousandInstances )
 	tlas.Build( s.inst.data(), 10000, list, 1 );
 	EXPECT_STREQ( tlas.LastError(), "" );
 	EXPECT_TRUE( tbt::ValidBVH( tlas, nullptr, false ) );
-	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 6000 ), 11 ) );
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 6000 ), 11 ) );
 }
 
 TEST( TLAS, Masks )
@@ -232,7 +236,7 @@ TEST( TLAS, Masks )
 			sub.flat.insert( sub.flat.end(), all.flat.begin() + i * perInst, all.flat.begin() + ( i + 1 ) * perInst );
 			for (uint32_t p = 0; p < bunny.triCount; p++) sub.flatInst.push_back( i ), sub.flatPrim.push_back( p );
 		}
-		CompareWithFlattened( tlas, sub, WorldRays( all.flat, tbt::TestRayCount( 6000 ), rayMask ), rayMask );
+		CompareWithFlattened( tlas, sub, WorldRays( all.flat, RayCount( 6000 ), rayMask ), rayMask );
 	}
 	// A ray whose mask matches no instance misses everything.
 	const std::vector<tbt::ORay> rays = WorldRays( all.flat, 2000, 9 );
@@ -258,7 +262,7 @@ TEST( TLAS, EmptyBLASAndEmptyTLAS )
 	BVH tlas;
 	tlas.Build( s.inst.data(), 3, list, 2 );
 	EXPECT_STREQ( tlas.LastError(), "" ) << "an empty BLAS is legal: it is just never hit";
-	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 10000 ), 4 ) );
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 10000 ), 4 ) );
 	// no instances at all: every ray misses
 	BVH none;
 	none.Build( s.inst.data(), 0, list, 2 );
@@ -290,7 +294,7 @@ TEST( TLAS, SingularAndBadInstancesRejected )
 	BVH tlas;
 	tlas.Build( s.inst.data(), (uint32_t)s.inst.size(), list, 1 );
 	EXPECT_NE( std::string( tlas.LastError() ).find( "4 instance(s) left out (first: 2)" ), std::string::npos ) << tlas.LastError();
-	CompareWithFlattened( tlas, s, WorldRays( s.flat, tbt::TestRayCount( 10000 ), 5 ) );  // only the two good ones
+	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 10000 ), 5 ) );  // only the two good ones
 	// Update's inverse really inverts
 	BLASInstance ok( 0 );
 	tbt::Rng rng( 1 );
@@ -414,6 +418,13 @@ TEST( TLAS, NestedTLAS )
 	EXPECT_NEAR( ray.hit.t, ref.hit.t, 1e-4f );
 	EXPECT_EQ( InstOf( ray ), 0u );
 	EXPECT_EQ( PrimOf( ray ), PrimOf( ref ) );
+	// a copy of a TLAS is a TLAS over the same (borrowed) instances and BLASes
+	const BVH copy( tlas2 );
+	EXPECT_TRUE( copy.isTLAS() );
+	Ray again( bvhvec3( 3 + 0.0f, 2.1f, -10 ), bvhvec3( 0, 0, 1 ) );
+	copy.Intersect( again );
+	EXPECT_EQ( again.hit.t, ray.hit.t );
+	EXPECT_EQ( again.hit.prim, ray.hit.prim );
 }
 
 TEST( IntersectSphere, MatchesBruteForceDistance )
@@ -508,7 +519,7 @@ TEST( TLAS, DoubleTLASAtLargeOffset )
 	ASSERT_TRUE( tlasD.Build( instD.data(), 10, listD, 2 ) );
 	EXPECT_STREQ( tlasD.LastError(), "" );
 	EXPECT_TRUE( tlasD.isTLAS() );
-	const std::vector<tbt::ORay> rays = WorldRays( s.flat, tbt::TestRayCount( 6000 ), 2 );
+	const std::vector<tbt::ORay> rays = WorldRays( s.flat, RayCount( 6000 ), 2 );
 	size_t hits = 0, bad = 0;
 	for (const tbt::ORay& r : rays)
 	{

@@ -2,7 +2,8 @@
 // BuildHQ once), bunny instances on a grid with animated transforms, the TLAS rebuilt every frame,
 // shadow rays through the TLAS, and one instance whose own bunny is deformed and refitted every frame.
 // Headless: writes <out>_<frame>.png for --frames frames (default 3) and prints per-frame timings.
-//   anim [--frames N] [--width W] [--height H] [--grid G] [--out prefix] [--scene file.obj]
+// --window 1 (builds with GLFW only) shows the animation in a window instead, until it is closed.
+//   anim [--frames N] [--width W] [--height H] [--grid G] [--out prefix] [--scene file.obj] [--window 1]
 #define TINYBVH_IMPLEMENTATION
 #include "tiny_bvh.h"
 
@@ -20,6 +21,12 @@
 #include "paths.h"
 #include "timer.h"
 
+#ifdef ANIM_WITH_GLFW
+#define GLFW_INCLUDE_NONE
+#include <GLFW/glfw3.h>
+#include <GL/gl.h>
+#endif
+
 using namespace tinybvh;
 
 static bvhmat4 Pose( float angle, float scale, const bvhvec3& pos )  // rotation about y, uniform scale
@@ -33,7 +40,7 @@ static bvhmat4 Pose( float angle, float scale, const bvhvec3& pos )  // rotation
 
 int main( int argc, char** argv )
 {
-	int frames = 3, W = 320, H = 200, grid = 4;
+	int frames = 3, W = 320, H = 200, grid = 4, window = 0;
 	std::string out = "anim", scene = tbx::SharedPath( "scenes/samurai_monastry.obj" ), bunnyPath = tbx::SharedPath( "scenes/bunny_lowres.obj" );
 	for (int i = 1; i + 1 < argc; i += 2)
 	{
@@ -44,6 +51,7 @@ int main( int argc, char** argv )
 		else if (a == "--grid") grid = atoi( argv[i + 1] );
 		else if (a == "--out") out = argv[i + 1];
 		else if (a == "--scene") scene = argv[i + 1];
+		else if (a == "--window") window = atoi( argv[i + 1] );
 		else { fprintf( stderr, "unknown option %s\n", argv[i] ); return 2; }
 	}
 	if (frames < 1 || W < 1 || H < 1 || grid < 1) { fprintf( stderr, "bad arguments\n" ); return 2; }
@@ -77,7 +85,21 @@ int main( int argc, char** argv )
 	std::vector<uint8_t> pixels( (size_t)W * H * 3 );
 	BVH tlas;
 	bool ok = true;
-	for (int f = 0; f < frames; f++)
+#ifdef ANIM_WITH_GLFW
+	GLFWwindow* win = nullptr;
+	if (window)
+	{
+		if (!glfwInit() || !( win = glfwCreateWindow( W, H, "tinybvh anim: TLAS rebuilt every frame", nullptr, nullptr ) ))
+		{
+			fprintf( stderr, "cannot open a window (no display?); run without --window for PNG output\n" );
+			return 1;
+		}
+		glfwMakeContextCurrent( win );
+	}
+#else
+	if (window) { fprintf( stderr, "this build has no window support (GLFW was not found)\n" ); return 1; }
+#endif
+	for (int f = 0; window || f < frames; f++)
 	{
 		const float time = f * 0.25f;
 		// Animate: the grid bunnies spin and bob; the last one is deformed (per-vertex wave) and refitted.
@@ -133,6 +155,16 @@ int main( int argc, char** argv )
 			}
 		} );
 		const double renderMs = ft.Millis();
+#ifdef ANIM_WITH_GLFW
+		if (win)  // show (glDrawPixels wants the bottom row first) and go on until the window closes
+		{
+			glPixelZoom( 1, -1 ), glRasterPos2f( -1, 1 );
+			glDrawPixels( W, H, GL_RGB, GL_UNSIGNED_BYTE, pixels.data() );
+			glfwSwapBuffers( win ), glfwPollEvents();
+			if (glfwWindowShouldClose( win )) break;
+			continue;
+		}
+#endif
 		char name[512];
 		snprintf( name, sizeof( name ), "%s_%03d.png", out.c_str(), f );
 		if (!tbx::SavePNG( name, W, H, pixels.data(), &error )) { fprintf( stderr, "%s\n", error.c_str() ); return 1; }
@@ -140,5 +172,8 @@ int main( int argc, char** argv )
 			refitted ? "" : " (FAILED)", tlasMs, renderMs, 2.0 * W * H / ( renderMs * 1000 ), name );
 		ok = ok && refitted;
 	}
+#ifdef ANIM_WITH_GLFW
+	if (win) glfwDestroyWindow( win ), glfwTerminate();
+#endif
 	return ok ? 0 : 1;
 }
