@@ -150,6 +150,17 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     that keeps neighbourhoods (skinning, waves, cloth), rebuild (Build reuses the buffers) after large
     or topological changes, or when SAHCost() has grown well beyond that of a fresh build. BuildHQ
     trees (clipped leaves) and TLASes are rebuilt, never refitted (Refit refuses them).
+
+==== Instancing: TLAS over BLASes ([layout.tlas], [tlas]) ============================================
+
+    BVH track, car;  track.BuildHQ( ... );  car.Build( ... );     // BLASes: built once (or refitted)
+    BVHBase* blas[2] = { &track, &car };  BLASInstance inst[11] = { BLASInstance( 0 ) };
+    for (int i = 1; i < 11; i++) inst[i].blasIdx = 1, inst[i].transform = carPose[i];  // per frame
+    tlas.Build( inst, 11, blas, 2 );  tlas.Intersect( ray );   // rebuild per frame: ~0.3 ms / 1000 inst.
+    Hit: ray.hit.inst (or the top INST_IDX_BITS bits of prim), prim is the BLAS's triangle, t in world
+    units. A BLAS may be a BVH (triangles or custom geometry), BVH_SoA, BVH4_CPU, BVH8_CPU or another
+    TLAS; instance i is traced when ( ray.mask & inst[i].mask ) != 0. Double precision: BLASInstanceEx
+    over BVH_Double BLASes, BVH_Double::Build( instances, n, blasList, m ), traced with RayEx.
 */
 
 #ifndef TINY_BVH_H_
@@ -691,7 +702,7 @@ struct BLASInstance
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 class BVH_Double;
 /// Double-precision instance (also called InstanceEx): the same convention as BLASInstance, with
-/// 4x4 doubles, for a TLAS over BVH_Double BLASes (TLAS_Double in [tlas]).
+/// 4x4 doubles, for a TLAS over BVH_Double BLASes: BVH_Double::Build( instances, n, blasList, m ).
 struct BLASInstanceEx
 {
 	BLASInstanceEx( uint64_t blasIndex = 0 ) : blasIdx( blasIndex ) {}
@@ -1002,9 +1013,12 @@ public:
 	/// Bytes of this layout's own arrays (nodes and leaf blocks), without mbvh and bvh.
 	size_t UsedBytes() const { return (size_t)usedNodes * sizeof( Node ) + (size_t)usedBlocks * sizeof( LeafBlock ); }
 
-	/// Subtrees of at most this many primitives become one leaf when collapsing a BVH (4: one block;
-	/// the tree's own leaves are kept whatever their size).
-	uint32_t leafPrims = 4;
+	/// Subtrees of at most this many primitives become one leaf when collapsing a BVH (the tree's own
+	/// leaves are kept whatever their size). 8 (two blocks, tested at once by BVH8_CPU with AVX)
+	/// rather than 4: fewer, fuller nodes, 62 instead of 77 bytes per triangle on samurai_monastry,
+	/// 1.2-1.3x faster on 1.9M triangles (27 bunnies) and no slower on bunny / samurai_monastry;
+	/// 12-16 is faster still on the 27 bunnies but up to 20% slower inside samurai_monastry.
+	uint32_t leafPrims = 8;
 	MBVH<W> mbvh;                            // the wide tree this layout was converted from
 	BVH& bvh = mbvh.bvh;                     // ... and the binary BVH under it
 	Node* node = nullptr;                    // root at 0; always interior (a one-leaf tree gets a root)
@@ -1014,7 +1028,7 @@ public:
 
 } // namespace detail
 
-/// BVH4_CPU: 4-wide nodes and 4-triangle SoA leaves, traced with SSE (detail::WideCPU<4>).
+/// BVH4_CPU: 4-wide nodes, leaves of 4-triangle SoA blocks, traced with SSE (detail::WideCPU<4>).
 class BVH4_CPU : public detail::WideCPU<4>, public detail::ConvertedBuilds<BVH4_CPU>
 {
 public:
@@ -1023,7 +1037,7 @@ public:
 
 // ==== [layout.bvh8cpu] =============================================================================
 
-/// BVH8_CPU: 8-wide nodes and 4-triangle SoA leaves, traced with AVX (detail::WideCPU<8>). Without
+/// BVH8_CPU: 8-wide nodes, leaves of 4-triangle SoA blocks, traced with AVX (detail::WideCPU<8>). Without
 /// AVX at compile time it runs the same traversal in plain C++.
 class BVH8_CPU : public detail::WideCPU<8>, public detail::ConvertedBuilds<BVH8_CPU>
 {
@@ -1798,23 +1812,33 @@ struct Builder
 
 	// Processes one node: makes it a leaf or splits it, writing the two children to their slots.
 	// Returns false for a leaf; else fills the two child tasks.
+	// Returns false: t stays a leaf. BuildAVX takes the leaf's primitive indices from its records here,
+	// while they are in cache (they lie in the buffer of the leaf's depth parity, see PartitionRecords).
+	bool Leaf( const Task& t ) const
+	{
+		if (!avx) return false;
+		const BVH::Fragment* rec = ( ( t.depth & 1 ) ? frag2 : frag ) + t.first;
+		for (uint32_t i = 0; i < t.count; i++) idx[t.first + i] = rec[i].primIdx;
+		return false;
+	}
+
 	bool SplitNode( const Task& t, Task& left, Task& right, bool mayFork = false ) const
 	{
 		if (sweep) return SweepSplitNode( t, left, right );
 		if (spatial) return SpatialSplitNode( t, left, right, mayFork );
 		BVH::BVHNode& node = slot[t.node];
 		node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
-		if (t.count < 2) return false;
+		if (t.count < 2) return Leaf( t );
 		const bool top = t.count > TINYBVH_TOP_BINS_ABOVE;
 		Split s = quick ? SplitMidpoint( t ) : avx ? ( top ? SplitAVX<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitAVX<BVHBINS>( t, node, mayFork ) )
 			: top ? SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitBinned<BVHBINS>( t, node, mayFork );
-		if (s.axis < 0) return false;
+		if (s.axis < 0) return Leaf( t );
 		if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
 			s.axis = LongestAxis( t.cent ), s.median = true;
 		Box4 lbox, rbox;
 		left.cent = Box4(), right.cent = Box4();
 		const uint32_t leftCount = avx ? PartitionRecords( t, s, lbox, rbox, left.cent, right.cent ) : Partition( t, s, lbox, rbox, left.cent, right.cent );
-		if (leftCount == 0 || leftCount == t.count) return false;  // cannot happen; stay safe
+		if (leftCount == 0 || leftCount == t.count) return Leaf( t );  // cannot happen; stay safe
 		const uint32_t pair = 2 * ( t.first + leftCount );
 		BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
 		l.aabbMin = lbox.Min(), l.aabbMax = lbox.Max(), r.aabbMin = rbox.Min(), r.aabbMax = rbox.Max();
@@ -1824,6 +1848,16 @@ struct Builder
 		return true;
 	}
 
+	// Field by field, with loads as wide as the stores that wrote the task: a child is popped right after
+	// its parent's partition wrote it, and a struct copy (32-byte loads over 4- and 16-byte stores) cannot
+	// be forwarded from the store buffer, so it waits for every record store of that partition to drain
+	// (~10% of BuildAVX's time).
+	static void CopyTask( Task& d, const Task& s )
+	{
+		d.node = s.node, d.first = s.first, d.count = s.count, d.depth = s.depth, d.limit = s.limit;
+		d.cent.bmin = s.cent.bmin, d.cent.bmax = s.cent.bmax;
+	}
+
 	void BuildSubtree( const Task& root ) const
 	{
 		Task stack[TINYBVH_MAX_DEPTH + 2];
@@ -1831,7 +1865,8 @@ struct Builder
 		stack[sp++] = root;
 		while (sp > 0)
 		{
-			const Task t = stack[--sp];
+			Task t;
+			CopyTask( t, stack[--sp] );
 			if (SplitNode( t, stack[sp + 1], stack[sp] )) sp += 2;  // children written in place (no copies), left on top
 		}
 	}
@@ -2066,7 +2101,7 @@ template <uint32_t BINS> struct AVXBins
 
 // Half areas of eight packed boxes, extents scaled by inv: an 8x8 transpose gives one register per
 // component (-min.x of all eight, ..., max.z of all eight), then three products and two sums.
-inline void PackedAreas8( const __m256* p, __m256 inv, float* out )
+inline __m256 PackedAreas8( const __m256* p, __m256 inv )
 {
 	const __m256 t0 = _mm256_unpacklo_ps( p[0], p[1] ), t1 = _mm256_unpackhi_ps( p[0], p[1] );
 	const __m256 t2 = _mm256_unpacklo_ps( p[2], p[3] ), t3 = _mm256_unpackhi_ps( p[2], p[3] );
@@ -2078,7 +2113,17 @@ inline void PackedAreas8( const __m256* p, __m256 inv, float* out )
 	const __m256 ex = _mm256_mul_ps( _mm256_add_ps( _mm256_permute2f128_ps( s0, s4, 0x31 ), _mm256_permute2f128_ps( s0, s4, 0x20 ) ), inv );
 	const __m256 ey = _mm256_mul_ps( _mm256_add_ps( _mm256_permute2f128_ps( s1, s5, 0x31 ), _mm256_permute2f128_ps( s1, s5, 0x20 ) ), inv );
 	const __m256 ez = _mm256_mul_ps( _mm256_add_ps( _mm256_permute2f128_ps( s2, s6, 0x31 ), _mm256_permute2f128_ps( s2, s6, 0x20 ) ), inv );
-	_mm256_storeu_ps( out, _mm256_add_ps( _mm256_add_ps( _mm256_mul_ps( ex, ey ), _mm256_mul_ps( ey, ez ) ), _mm256_mul_ps( ez, ex ) ) );
+	return _mm256_add_ps( _mm256_add_ps( _mm256_mul_ps( ex, ey ), _mm256_mul_ps( ey, ez ) ), _mm256_mul_ps( ez, ex ) );
+}
+
+// Inclusive prefix sums of eight counts, plus carry in every lane: in registers, because eight scalar
+// stores read back as one vector stall on store forwarding.
+inline __m256i PrefixSum8( __m256i x, __m256i carry )
+{
+	x = _mm256_add_epi32( x, _mm256_slli_si256( x, 4 ) );
+	x = _mm256_add_epi32( x, _mm256_slli_si256( x, 8 ) );
+	const __m256i low = _mm256_shuffle_epi32( _mm256_permute2x128_si256( x, x, 0x08 ), 0xFF );  // sum of the low four, high half only
+	return _mm256_add_epi32( _mm256_add_epi32( x, low ), carry );
 }
 #endif
 
@@ -2115,7 +2160,8 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 		out.Merge( odd );
 	} );
 	// The SAH sweep of SweepBins on the packed bins: prefix and suffix boxes are one max per bin, and
-	// their areas are computed eight at a time (PackedAreas8). The same costs as SweepBins up to rounding.
+	// their areas are computed eight at a time (PackedAreas8), counts likewise (PrefixSum8; the right
+	// count is the node's minus the left). The same costs as SweepBins up to rounding.
 	Split s;
 	s.bins = BINS;
 	const bvhvec3 ext = node.aabbMax - node.aabbMin;
@@ -2123,46 +2169,59 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 	if (!( maxExt > 0 )) return s;  // all primitives at one point: a leaf
 	const __m256 inv8 = _mm256_set1_ps( 1.0f / maxExt );
 	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, f4_set( 1.0f / maxExt ) );
-	float bestCost = cint * (float)t.count * area;  // cost of a leaf
+	const float leafCost = cint * (float)t.count * area;
 	enum { PADDED = ( BINS + 7 ) & ~7u };
-	// Lane j of group g evaluates the split before bin b = g + j + 1: left L[b - 1], right R[b]; the
-	// arrays run 8 past PADDED so the right-hand loads stay inside, with counts 0 (never chosen).
+	// Lane j of group g evaluates the split before bin b = g + j + 1: left L[b - 1] (bins up to b - 1),
+	// right R[b - 1] (bins from b on). Lanes from BINS - 1 on have no right side (count 0, never chosen).
 	__m256 L[PADDED], R[PADDED];
-	float areaL[PADDED], areaR[PADDED + 8];
-	uint32_t nL[PADDED], nR[PADDED + 8];
+	uint32_t padded[3][PADDED];  // counts, zero past BINS, when BINS is not a multiple of 8
+	if (BINS != PADDED) for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < PADDED; b++) padded[a][b] = b < BINS ? packed.count[a][b] : 0;
 	const __m256 empty = _mm256_set1_ps( -1e30f );
-	for (uint32_t b = BINS; b < PADDED; b++) L[b] = R[b] = empty, nL[b] = 0;
-	for (uint32_t b = BINS; b < PADDED + 8; b++) nR[b] = 0, areaR[b] = 0;
+	for (uint32_t b = BINS; b < PADDED; b++) L[b] = empty;
+	for (uint32_t b = BINS - 1; b < PADDED; b++) R[b] = empty;
 	const __m256 base = _mm256_set1_ps( ctrav * area ), vint = _mm256_set1_ps( cint ), none = _mm256_set1_ps( 1e30f );
-	for (int a = 0; a < 3; a++) if (scale[a] > 0)
+	const __m256i total = _mm256_set1_epi32( (int)t.count ), last = _mm256_set1_epi32( 7 );
+	// The costs of every plane first, then one search for the lowest; among equals the first axis and
+	// then the first plane wins, as in a sequential sweep.
+	__m256 cost[3][PADDED / 8], lowest = none;
+	for (int a = 0; a < 3; a++)
 	{
+		for (uint32_t g = 0; g < PADDED; g += 8) cost[a][g / 8] = none;
+		if (!( scale[a] > 0 )) continue;
 		__m256 acc = empty;
-		uint32_t n = 0;
-		for (uint32_t b = 0; b < BINS; b++) acc = L[b] = _mm256_max_ps( acc, packed.box[a][b] ), nL[b] = n += packed.count[a][b];
-		acc = empty, n = 0;
-		for (uint32_t b = BINS; b-- > 0;) acc = R[b] = _mm256_max_ps( acc, packed.box[a][b] ), nR[b] = n += packed.count[a][b];
-		for (uint32_t g = 0; g < PADDED; g += 8) PackedAreas8( L + g, inv8, areaL + g ), PackedAreas8( R + g, inv8, areaR + g );
+		for (uint32_t b = 0; b < BINS; b++) acc = L[b] = _mm256_max_ps( acc, packed.box[a][b] );
+		acc = empty;
+		for (uint32_t b = BINS - 1; b-- > 0;) acc = R[b] = _mm256_max_ps( acc, packed.box[a][b + 1] );
+		const uint32_t* counts = BINS == PADDED ? packed.count[a] : padded[a];
+		__m256i carry = _mm256_setzero_si256();
 		for (uint32_t g = 0; g < PADDED; g += 8)
 		{
-			const __m256i cl = _mm256_loadu_si256( (const __m256i*)( nL + g ) ), cr = _mm256_loadu_si256( (const __m256i*)( nR + g + 1 ) );
-			const __m256 sum = _mm256_add_ps( _mm256_mul_ps( _mm256_loadu_ps( areaL + g ), _mm256_cvtepi32_ps( cl ) ),
-				_mm256_mul_ps( _mm256_loadu_ps( areaR + g + 1 ), _mm256_cvtepi32_ps( cr ) ) );
+			const __m256i cl = PrefixSum8( _mm256_loadu_si256( (const __m256i*)( counts + g ) ), carry ), cr = _mm256_sub_epi32( total, cl );
+			carry = _mm256_permutevar8x32_epi32( cl, last );
+			const __m256 sum = _mm256_add_ps( _mm256_mul_ps( PackedAreas8( L + g, inv8 ), _mm256_cvtepi32_ps( cl ) ),
+				_mm256_mul_ps( PackedAreas8( R + g, inv8 ), _mm256_cvtepi32_ps( cr ) ) );
 			const __m256i bad = _mm256_or_si256( _mm256_cmpeq_epi32( cl, _mm256_setzero_si256() ), _mm256_cmpeq_epi32( cr, _mm256_setzero_si256() ) );
-			const __m256 cost = _mm256_blendv_ps( _mm256_add_ps( base, _mm256_mul_ps( vint, sum ) ), none, _mm256_castsi256_ps( bad ) );
-			// lowest cost of the group, and its first lane
-			__m256 m = _mm256_min_ps( cost, _mm256_permute_ps( cost, _MM_SHUFFLE( 2, 3, 0, 1 ) ) );
-			m = _mm256_min_ps( m, _mm256_permute_ps( m, _MM_SHUFFLE( 1, 0, 3, 2 ) ) );
-			m = _mm256_min_ps( m, _mm256_permute2f128_ps( m, m, 1 ) );
-			const float c = _mm256_cvtss_f32( m );
-			if (!( c < bestCost )) continue;
-			const int lanes = _mm256_movemask_ps( _mm256_cmp_ps( cost, m, _CMP_EQ_OQ ) );
-			uint32_t b = g + 1;
-			while (!( lanes >> ( b - g - 1 ) & 1 )) b++;
-			bestCost = c, s.axis = a, s.bin = b, s.smin = smin[a], s.scale = scale[a];
-			s.lbox = AVXBins<BINS>::ToBox4( L[b - 1] ), s.rbox = AVXBins<BINS>::ToBox4( R[b] );
+			cost[a][g / 8] = _mm256_blendv_ps( _mm256_add_ps( base, _mm256_mul_ps( vint, sum ) ), none, _mm256_castsi256_ps( bad ) );
+			lowest = _mm256_min_ps( lowest, cost[a][g / 8] );
 		}
 	}
-	s.bounds = s.axis >= 0;
+	__m256 m = _mm256_min_ps( lowest, _mm256_permute_ps( lowest, _MM_SHUFFLE( 2, 3, 0, 1 ) ) );
+	m = _mm256_min_ps( m, _mm256_permute_ps( m, _MM_SHUFFLE( 1, 0, 3, 2 ) ) );
+	m = _mm256_min_ps( m, _mm256_permute2f128_ps( m, m, 1 ) );
+	if (!( _mm256_cvtss_f32( m ) < leafCost )) return s;
+	for (int a = 0; a < 3; a++) for (uint32_t g = 0; g < PADDED; g += 8)
+	{
+		const int lanes = _mm256_movemask_ps( _mm256_cmp_ps( cost[a][g / 8], m, _CMP_EQ_OQ ) );
+		if (!lanes) continue;
+		uint32_t b = g + 1;
+		while (!( lanes >> ( b - g - 1 ) & 1 )) b++;
+		__m256 lo = empty, hi = empty;
+		for (uint32_t i = 0; i < b; i++) lo = _mm256_max_ps( lo, packed.box[a][i] );
+		for (uint32_t i = b; i < BINS; i++) hi = _mm256_max_ps( hi, packed.box[a][i] );
+		s.axis = a, s.bin = b, s.smin = smin[a], s.scale = scale[a], s.bounds = true;
+		s.lbox = AVXBins<BINS>::ToBox4( lo ), s.rbox = AVXBins<BINS>::ToBox4( hi );
+		return s;
+	}
 	return s;
 #else
 	Bins<BINS> bins;
@@ -2302,7 +2361,12 @@ inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t th
 	bvh.idxCount = valid;
 	bvh.aabbMin = box.Min(), bvh.aabbMax = box.Max();
 	if (valid == 0) return true;
-	rec = (BVH::Fragment*)bvh.Allocate( 2 * (size_t)valid * sizeof( BVH::Fragment ) );  // both buffers
+	// Both buffers, in the node array when it has room (it always has: 2 nodes per primitive, nodes and
+	// fragments 32 bytes each): the build writes its nodes to the scratch slots and packs them into
+	// bvhNode only at the end, when the records are done with. A fresh allocation per build would cost
+	// a page fault every 4 KiB (~8% of the build). Start's root write clobbers record 0: see BuildAVX.
+	const size_t bytes = 2 * (size_t)valid * sizeof( BVH::Fragment );
+	rec = bytes <= (size_t)bvh.allocatedNodes * sizeof( BVH::BVHNode ) ? (BVH::Fragment*)(void*)bvh.bvhNode : (BVH::Fragment*)bvh.Allocate( bytes );
 	if (!rec) { bvh.idxCount = 0; return false; }
 	Fork( threads, [&]( uint32_t ti ) {
 		uint32_t a, b, o = parts[ti].offset;
@@ -2330,25 +2394,20 @@ inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 	BVH::Fragment* rec = nullptr;
 	if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { PrepareRecords( bvh, in, th, rc, rec ); } ))
 	{
-		bvh.Free( rec );
+		if (rec != (BVH::Fragment*)(void*)bvh.bvhNode) bvh.Free( rec );
 		return;
+	}
+	const bool inNodes = rec == (BVH::Fragment*)(void*)bvh.bvhNode;
+	if (inNodes)  // Start wrote the root over record 0, the first usable fragment: put it back
+	{
+		uint32_t first = 0;
+		while (!( bvh.fragment[first].bmin.x <= bvh.fragment[first].bmax.x )) first++;
+		rec[0] = bvh.fragment[first];
 	}
 	Builder b{ bvh, rec, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
 	b.avx = true, b.frag2 = rec + bvh.idxCount;
-	b.Run( rootCent, bvh.idxCount );
-	// primIdx from the records: each leaf's are in the buffer of its depth's parity
-	struct Item { uint32_t node, depth; } stack[TINYBVH_MAX_DEPTH + 2];
-	uint32_t sp = 0;
-	stack[sp++] = { 0, 0 };
-	while (sp > 0)
-	{
-		const Item it = stack[--sp];
-		const BVH::BVHNode& node = bvh.bvhNode[it.node];
-		if (!node.isLeaf()) { stack[sp++] = { node.leftFirst + 1, it.depth + 1 }, stack[sp++] = { node.leftFirst, it.depth + 1 }; continue; }
-		const BVH::Fragment* leafRecs = ( ( it.depth & 1 ) ? b.frag2 : rec ) + node.leftFirst;
-		for (uint32_t i = 0; i < node.triCount; i++) bvh.primIdx[node.leftFirst + i] = leafRecs[i].primIdx;
-	}
-	bvh.Free( rec );
+	b.Run( rootCent, bvh.idxCount );  // primIdx too: see Leaf
+	if (!inNodes) bvh.Free( rec );
 	Finish( bvh );
 }
 
@@ -5714,6 +5773,8 @@ template <int W> struct WideOps
 	TINYBVH_WIDE_OP( Max, x > y ? x : y ) TINYBVH_WIDE_OP( Min, x < y ? x : y )
 	TINYBVH_WIDE_OP( SignOf, std::signbit( y ) ? -x : x )  // a, negated where b has its sign bit set
 #undef TINYBVH_WIDE_OP
+	// a * b - c rounded once, as an FMA (the product of two floats is exact in double).
+	static V Fms( V a, V b, V c ) { V r; for (int i = 0; i < W; i++) r.v[i] = (float)( (double)a.v[i] * b.v[i] - c.v[i] ); return r; }
 #define TINYBVH_WIDE_CMP( name, expr ) \
 	static uint32_t name( V a, V b ) { uint32_t m = 0; for (int i = 0; i < W; i++) { const float x = a.v[i], y = b.v[i]; m |= ( expr ) ? 1u << i : 0; } return m; }
 	TINYBVH_WIDE_CMP( LessEq, x <= y ) TINYBVH_WIDE_CMP( Less, x < y ) TINYBVH_WIDE_CMP( NotEq, x != y )
@@ -5733,6 +5794,11 @@ template <> struct WideOps<4>
 	static V Max( V a, V b ) { return _mm_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm_min_ps( a, b ); }
 	static V SignOf( V a, V b ) { return _mm_xor_ps( a, _mm_and_ps( b, _mm_set1_ps( -0.0f ) ) ); }
+#ifdef __FMA__
+	static V Fms( V a, V b, V c ) { return _mm_fmsub_ps( a, b, c ); }
+#else
+	static V Fms( V a, V b, V c ) { return _mm_sub_ps( _mm_mul_ps( a, b ), c ); }  // two roundings: see SetupWideQuery
+#endif
 
 	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmple_ps( a, b ) ); }
 	static uint32_t Less( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmplt_ps( a, b ) ); }
@@ -5753,6 +5819,11 @@ template <> struct WideOps<8>
 	static V Max( V a, V b ) { return _mm256_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm256_min_ps( a, b ); }
 	static V SignOf( V a, V b ) { return _mm256_xor_ps( a, _mm256_and_ps( b, _mm256_set1_ps( -0.0f ) ) ); }
+#ifdef __FMA__
+	static V Fms( V a, V b, V c ) { return _mm256_fmsub_ps( a, b, c ); }
+#else
+	static V Fms( V a, V b, V c ) { return _mm256_sub_ps( _mm256_mul_ps( a, b ), c ); }
+#endif
 
 	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LE_OQ ) ); }
 	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LT_OQ ) ); }
@@ -5775,7 +5846,7 @@ inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
 // lanes for the boxes and to 4 lanes (with D) for the triangle blocks; the near row of each axis.
 template <int W> struct WideQuery
 {
-	typename WideOps<W>::V oNear[3], oFar[3], rNear[3], rFar[3];  // origin nudged for entries / exits
+	typename WideOps<W>::V rNear[3], rFar[3], orNear[3], orFar[3];  // o * r, o nudged for entries / exits
 	typename WideOps<4>::V o4[3], d4[3];
 	uint32_t nearRow[3];
 };
@@ -5789,16 +5860,19 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 	if (!( finite == 0 ) || ( ray.D.x == 0 && ray.D.y == 0 && ray.D.z == 0 )) return false;
 	for (int a = 0; a < 3; a++)
 	{
-		// Reciprocals clamped to +-1e30: (plane - origin) * r is then never NaN (no 0 * inf), so the
-		// slab distances can be combined in any order. The origin is nudged by two ulps against D
-		// for the exits and along D for the entries, so an origin exactly on a plane, with a zero
+		// A slab distance is one FMA, plane * r - o * r (WideBoxes). Reciprocals are clamped to
+		// +-1e30 and to 1e37 / |o|: o * r is then finite and plane * r - o * r never NaN (no
+		// inf - inf), so the slab distances can be combined in any order. The origin is nudged by
+		// four ulps against D for the exits and along D for the entries: this covers the rounding of
+		// o * r (and, without FMA, of plane * r), and an origin exactly on a plane, with a zero
 		// direction component, counts as inside the slab (entry < 0 < exit) as the NaN rule of
-		// BoxEntry has it; elsewhere this only widens boxes by two ulps. The far reciprocal is
+		// BoxEntry has it; elsewhere this only widens boxes by a few ulps. The far reciprocal is
 		// widened by 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal"), as BoxEntry widens the exit.
-		const float r = std::fabs( ray.rD[a] ) < 1e30f ? ray.rD[a] : std::copysign( 1e30f, ray.rD[a] );
-		const float nudge = std::copysign( std::fabs( ray.O[a] ) * 2.4e-7f + 1e-30f, r );  // 2.4e-7 > 2^-22
-		w.oNear[a] = WideOps<W>::Set( ray.O[a] + nudge ), w.oFar[a] = WideOps<W>::Set( ray.O[a] - nudge );
-		w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( r * 1.0000004f );
+		const float ao = std::fabs( ray.O[a] ), limit = ao > 1e7f ? 1e37f / ao : 1e30f;
+		const float r = std::fabs( ray.rD[a] ) < limit ? ray.rD[a] : std::copysign( limit, ray.rD[a] );
+		const float nudge = std::copysign( ao * 4.8e-7f + 1e-30f, r ), rFar = r * 1.0000004f;  // 4.8e-7 > 2^-21
+		w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( rFar );
+		w.orNear[a] = WideOps<W>::Set( ( ray.O[a] + nudge ) * r ), w.orFar[a] = WideOps<W>::Set( ( ray.O[a] - nudge ) * rFar );
 		w.o4[a] = WideOps<4>::Set( ray.O[a] ), w.d4[a] = WideOps<4>::Set( ray.D[a] );
 		w.nearRow[a] = 2 * a + ( std::signbit( ray.rD[a] ) ? 1 : 0 );  // -0.0 counts as negative
 	}
@@ -5807,17 +5881,17 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 
 // The W slab tests of a node (Kay and Kajiya; near/far rows by the signs of D): entry distances into
 // dist, one bit per child entered before its exit and before tmax. Empty slots (min 1e30, max -1e30)
-// get entry +inf, exit -inf. The min/max are taken as trees, two instructions deep. (An FMA form,
-// plane * r - o * r with o * r rounded outwards, was tried: no faster here, so the exact
-// subtract-then-multiply stays.)
+// get entry +inf, exit -inf. The min/max are taken as trees, two instructions deep. One FMA per
+// slab (plane * r - o * r, o * r per ray: see SetupWideQuery): 5-10% faster than subtract then
+// multiply (bench_wide, BVH4_CPU and BVH8_CPU on bunny, samurai_monastry, 27 bunnies).
 template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::Node& n, const WideQuery<W>& w, float tmax, float* dist )
 {
 	typedef WideOps<W> O;
 	typedef typename O::V V;
 	const uint32_t nx = w.nearRow[0], ny = w.nearRow[1], nz = w.nearRow[2];
 	auto slab = [&]( uint32_t row, int a, bool nearSide ) {
-		return nearSide ? O::Mul( O::Sub( O::Load( n.bounds[row] ), w.oNear[a] ), w.rNear[a] )
-			: O::Mul( O::Sub( O::Load( n.bounds[row] ), w.oFar[a] ), w.rFar[a] );
+		return nearSide ? O::Fms( O::Load( n.bounds[row] ), w.rNear[a], w.orNear[a] )
+			: O::Fms( O::Load( n.bounds[row] ), w.rFar[a], w.orFar[a] );
 	};
 	const V txn = slab( nx, 0, true ), tyn = slab( ny, 1, true ), tzn = slab( nz, 2, true );
 	const V txf = slab( nx ^ 1, 0, false ), tyf = slab( ny ^ 1, 1, false ), tzf = slab( nz ^ 1, 2, false );
@@ -5830,19 +5904,19 @@ template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::N
 // Moeller-Trumbore ("Fast, minimum storage ray/triangle intersection", 1997) on the 4 triangles of
 // a block: bit i set where lane i is hit at 0 < t < tmax; t, u, v per lane. The tests run on the
 // undivided values, with the sign of the determinant folded in, so the division is paid only when
-// a lane is hit.
-TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
-	float* t, float* u, float* v )
+// a lane is hit. O: WideOps<4> for one block, WideOps<8> for two consecutive blocks at once (lanes
+// 4-7: the next block); load( row of b ) gives that row for O's lanes.
+template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, Load load, const typename O::V* o4,
+	const typename O::V* d4, float tmax, float* t, float* u, float* v )
 {
-	typedef WideOps<4> O;
-	typedef O::V V;
-	const V e1x = O::Load( b.e1[0] ), e1y = O::Load( b.e1[1] ), e1z = O::Load( b.e1[2] );
-	const V e2x = O::Load( b.e2[0] ), e2y = O::Load( b.e2[1] ), e2z = O::Load( b.e2[2] );
+	typedef typename O::V V;
+	const V e1x = load( b.e1[0] ), e1y = load( b.e1[1] ), e1z = load( b.e1[2] );
+	const V e2x = load( b.e2[0] ), e2y = load( b.e2[1] ), e2z = load( b.e2[2] );
 	const V px = O::Sub( O::Mul( d4[1], e2z ), O::Mul( d4[2], e2y ) );
 	const V py = O::Sub( O::Mul( d4[2], e2x ), O::Mul( d4[0], e2z ) );
 	const V pz = O::Sub( O::Mul( d4[0], e2y ), O::Mul( d4[1], e2x ) );
 	const V det = O::Add( O::Add( O::Mul( e1x, px ), O::Mul( e1y, py ) ), O::Mul( e1z, pz ) );
-	const V tx = O::Sub( o4[0], O::Load( b.v0[0] ) ), ty = O::Sub( o4[1], O::Load( b.v0[1] ) ), tz = O::Sub( o4[2], O::Load( b.v0[2] ) );
+	const V tx = O::Sub( o4[0], load( b.v0[0] ) ), ty = O::Sub( o4[1], load( b.v0[1] ) ), tz = O::Sub( o4[2], load( b.v0[2] ) );
 	const V qx = O::Sub( O::Mul( ty, e1z ), O::Mul( tz, e1y ) );
 	const V qy = O::Sub( O::Mul( tz, e1x ), O::Mul( tx, e1z ) );
 	const V qz = O::Sub( O::Mul( tx, e1y ), O::Mul( ty, e1x ) );
@@ -5859,6 +5933,32 @@ TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>
 	return mask;
 }
 
+TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
+	float* t, float* u, float* v )
+{
+	return IntersectLanes<WideOps<4>>( b, []( const float* row ) { return WideOps<4>::Load( row ); }, o4, d4, tmax, t, u, v );
+}
+
+// Leaves of more than one block: BVH8_CPU with AVX tests them two blocks at a time (with leafPrims
+// 8: 4-8% faster on bunny and samurai_monastry than block by block). Pair( b ) is false where it
+// cannot.
+#if TINYBVH_SSE && defined( __AVX__ )
+template <int W> inline bool Pair( const WideLeafBlock& b ) { return W == 8 && ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ); }
+inline uint32_t IntersectBlockPair( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
+	float* t, float* u, float* v )
+{
+	const __m256 o8[3] = { _mm256_set_m128( o4[0], o4[0] ), _mm256_set_m128( o4[1], o4[1] ), _mm256_set_m128( o4[2], o4[2] ) };
+	const __m256 d8[3] = { _mm256_set_m128( d4[0], d4[0] ), _mm256_set_m128( d4[1], d4[1] ), _mm256_set_m128( d4[2], d4[2] ) };
+	const size_t next = sizeof( WideLeafBlock ) / sizeof( float );  // the same row of the next block
+	return IntersectLanes<WideOps<8>>( b, [next]( const float* row ) {
+		return _mm256_insertf128_ps( _mm256_castps128_ps256( _mm_load_ps( row ) ), _mm_load_ps( row + next ), 1 );
+	}, o8, d8, tmax, t, u, v );
+}
+#else
+template <int W> inline bool Pair( const WideLeafBlock& ) { return false; }
+inline uint32_t IntersectBlockPair( const WideLeafBlock&, const WideOps<4>::V*, const WideOps<4>::V*, float, float*, float*, float* ) { return 0; }
+#endif
+
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
 // blocks and returns true on a hit closer than tmax, which it lowers.
 template <bool ANY_HIT, int W, class LeafTest>
@@ -5866,8 +5966,8 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 {
 	typedef WideCPU<W> T;
 	// Local copies: kept in registers (through the references they would be reloaded after every
-	// store to the stack, which may alias them).
-	const WideQuery<W> w = wRef;
+	// store to the stack, which may alias them). (A copy of the query made no difference.)
+	const WideQuery<W>& w = wRef;
 	const typename T::Node* const nodes = tree.node;
 	float tmax = tmaxRef;
 	struct WriteBack { float& to; const float& from; ~WriteBack() { to = from; } } writeBack{ tmaxRef, tmax };
@@ -5951,17 +6051,21 @@ template <int W> int32_t detail::WideCPU<W>::Intersect( Ray& ray ) const
 	const int32_t steps = TraverseWide<false>( *this, w, tmax, [&]( uint32_t first, float& t ) {
 		bool hit = false;
 		const LeafBlock* b = block + first;
-		do
+		while (true)
 		{
-			float tt[4], uu[4], vv[4];
-			uint32_t mask = IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv );
+			alignas( 32 ) float tt[8], uu[8], vv[8];
+			const bool pair = Pair<W>( *b );
+			uint32_t mask = pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv );
 			while (mask)
 			{
 				const uint32_t i = LowestBit( mask );
 				mask &= mask - 1;
-				if (tt[i] < t) t = tt[i], bu = uu[i], bv = vv[i], bestPrim = b->prim[i] & ~CONTINUE_BIT, hit = true;
+				if (tt[i] < t) t = tt[i], bu = uu[i], bv = vv[i], bestPrim = b[i >> 2].prim[i & 3] & ~CONTINUE_BIT, hit = true;
 			}
-		} while (b++->prim[0] & CONTINUE_BIT);
+			const LeafBlock& last = b[pair ? 1 : 0];
+			b += pair ? 2 : 1;
+			if (!( last.prim[0] & CONTINUE_BIT )) break;
+		}
 		return hit;
 	}, found );
 	if (found) StoreHit( ray, bestPrim, tmax, bu, bv );
@@ -5975,11 +6079,16 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 	float tmax = ray.hit.t;
 	bool found;
 	TraverseWide<true>( *this, w, tmax, [&]( uint32_t first, float& t ) {
-		float tt[4], uu[4], vv[4];
+		alignas( 32 ) float tt[8], uu[8], vv[8];
 		const LeafBlock* b = block + first;
-		do if (IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv )) return true;
-		while (b++->prim[0] & CONTINUE_BIT);
-		return false;
+		while (true)
+		{
+			const bool pair = Pair<W>( *b );
+			if (pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv )) return true;
+			const LeafBlock& last = b[pair ? 1 : 0];
+			b += pair ? 2 : 1;
+			if (!( last.prim[0] & CONTINUE_BIT )) return false;
+		}
 	}, found );
 	return found;
 }

@@ -642,7 +642,7 @@ int RunScene( const std::string& spec, const Options& opt, unsigned threads, Sce
 		if (opt.epoSample == 1 && !std::isnan( s.epo ))
 		{
 			const double lib = bvh->EPOCost();
-			if (!( std::fabs( lib - s.epo ) <= 1e-3 * s.epo + 1e-6 ))
+			if (!( std::fabs( lib - s.epo ) <= 5e-3 * s.epo + 1e-6 ))  // the bench clips in float, the library in double
 				s.problems.push_back( "note: BVH::EPOCost() " + std::to_string( lib ) + ", the bench's EPO " + std::to_string( s.epo ) );
 		}
 		bvhs.push_back( std::move( bvh ) );

@@ -31,7 +31,7 @@ stage "setup" bash scripts/setup.sh || { echo "setup failed"; exit 1; }
 # 1. Release
 if stage "configure build (Release)" cmake -S . -B build -DCMAKE_BUILD_TYPE=Release "$@" &&
    stage "build build" cmake --build build -j"$JOBS"; then
-  stage "ctest build (all tests)" ctest --test-dir build --output-on-failure --no-tests=error
+  stage "ctest build (all tests)" ctest --test-dir build -j"$JOBS" --output-on-failure --no-tests=error
 else
   skip "ctest build (all tests)"
 fi
@@ -43,7 +43,7 @@ if stage "configure build-asan (Debug, ASan+UBSan)" cmake -S . -B build-asan -DC
    stage "build build-asan" cmake --build build-asan -j"$JOBS"; then
   stage "ctest build-asan (label unit)" env TINYBVH_TEST_RAYS=20000 \
         ASAN_OPTIONS=detect_leaks=1:halt_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-        ctest --test-dir build-asan -L unit --output-on-failure --no-tests=error
+        ctest --test-dir build-asan -j"$JOBS" -L unit --output-on-failure --no-tests=error
 else
   skip "ctest build-asan (label unit)"
 fi

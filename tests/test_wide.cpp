@@ -104,6 +104,25 @@ void CheckSet( const WideSet& s, const std::string& label, const std::vector<tbt
 
 // ---- every layout x every builder x every shared scene ----------------------------------------------
 
+// A scene's rays (tbt::MakeSceneRays), the oracle's closest hits for them and occlusion distances.
+struct SceneRays
+{
+	SceneRays( const std::vector<bvhvec4>& tris, uint32_t triCount, size_t count, uint32_t seed, uint32_t occSeed )
+		: bounds( tbt::BoundsOf( tbt::Floats( tris ), triCount ) ), tol( tbt::ToleranceFor( bounds ) ),
+		rays( tbt::MakeSceneRays( tbt::Floats( tris ), triCount, bounds, tbt::TestRayCount( count ), seed ) ),
+		oracle( tbt::Floats( tris ), triCount ), expected( rays.size() )
+	{
+		oracle.Closest( rays.data(), rays.size(), 1e30f, expected.data() );
+		occT = tbt::OcclusionDistances( expected, bounds.extent, occSeed );
+	}
+	tbt::SceneBounds bounds;
+	tbt::Tolerance tol;
+	std::vector<tbt::ORay> rays;
+	tbt::TriangleOracle oracle;
+	std::vector<tbt::OHit> expected;
+	std::vector<float> occT;
+};
+
 class WideScenes : public ::testing::TestWithParam<std::string>
 {
 };
@@ -112,13 +131,12 @@ TEST_P( WideScenes, EveryBuilderMatchesBVHAndOracle )
 {
 	const std::string name = GetParam();
 	TBT_LOAD_SCENE( mesh, name );
-	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
-	const tbt::Tolerance tol = tbt::ToleranceFor( bounds );
-	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 30000 ), 4321 );
-	const tbt::TriangleOracle oracle( tbt::Floats( mesh.tris ), mesh.triCount );
-	std::vector<tbt::OHit> expected( rays.size() );
-	oracle.Closest( rays.data(), rays.size(), 1e30f, expected.data() );
-	const std::vector<float> occT = tbt::OcclusionDistances( expected, bounds.extent, 77 );
+	const SceneRays scene( mesh.tris, mesh.triCount, 30000, 4321, 77 );
+	const tbt::Tolerance& tol = scene.tol;
+	const std::vector<tbt::ORay>& rays = scene.rays;
+	const tbt::TriangleOracle& oracle = scene.oracle;
+	const std::vector<tbt::OHit>& expected = scene.expected;
+	const std::vector<float>& occT = scene.occT;
 	const bvhvec4* v = mesh.tris.data();
 	const uint32_t n = mesh.triCount;
 	struct Builder { const char* name; void ( *make )( tinybvh::BVH8_CPU&, const bvhvec4*, uint32_t ); };
@@ -150,6 +168,31 @@ TEST_P( WideScenes, EveryBuilderMatchesBVHAndOracle )
 
 INSTANTIATE_TEST_SUITE_P( Scenes, WideScenes, ::testing::ValuesIn( tbt::SceneNames() ),
 	[]( const ::testing::TestParamInfo<std::string>& info ) { return info.param; } );
+
+// Leaves of 2 and 3 blocks (leafPrims 8 and 12): BVH8_CPU tests such leaves two blocks at a time
+// (with AVX), then the odd block alone; the hits must stay those of the BVH and of the oracle.
+TEST( Wide, LeavesOfSeveralBlocks )
+{
+	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
+	const SceneRays scene( mesh.tris, mesh.triCount, 20000, 99, 5 );
+	const std::vector<tbt::ORay>& rays = scene.rays;
+	for (uint32_t leafPrims : { 8u, 12u })
+	{
+		WideSet s;
+		s.b8.leafPrims = s.b4.leafPrims = leafPrims;
+		s.b8.Build( mesh.tris.data(), mesh.triCount );
+		ASSERT_TRUE( s.Convert() );
+		uint32_t leaves = 0;  // leaf references; fewer than blocks: some leaves have several blocks
+		for (uint32_t i = 0; i < s.b8.usedNodes; i++) for (int c = 0; c < 8; c++)
+			leaves += ( s.b8.node[i].child[c] & tinybvh::BVH8_CPU::LEAF_BIT ) ? 1 : 0;
+		EXPECT_LT( leaves + leaves / 4, s.b8.usedBlocks ) << leafPrims;
+		const std::string label = "leafPrims " + std::to_string( leafPrims );
+		CheckSet( s, label, rays, scene.occT, scene.tol.tolT );
+		tbt::CheckReport r8;
+		tbt::CheckClosest( scene.oracle, rays, 1e30f, scene.expected, tbt::TraceClosest( s.b8, rays ), scene.tol, r8 );
+		EXPECT_LE( r8.failures, Allowed( rays.size() ) ) << label << " BVH8_CPU vs oracle: " << r8.Summary();
+	}
+}
 
 // ---- structure ----------------------------------------------------------------------------------------
 
@@ -252,10 +295,12 @@ TEST( Wide, NaNInfAndZeroDirectionRaysMiss )
 
 // Axis-aligned rays on the planes of an axis-aligned mesh (a grid cube): zero direction components,
 // origins exactly on box planes, rays along faces and edges.
-TEST( Wide, AxisParallelRays )
+// The cube [-scale, scale]^3. scale = 1e9 checks the clamp of SetupWideQuery that keeps o * r finite
+// (o * 1e30 overflows for |o| > 3.4e8; the slab test would then see inf - inf).
+static void AxisParallelRays( float scale )
 {
 	tbt::Shape cube = tbt::GridCube( 4 );
-	cube.Transform( 2.0f, -1.0f, -1.0f, -1.0f );  // [-1, 1]^3: grid lines at -1, -0.5, 0, 0.5, 1
+	cube.Transform( 2.0f * scale, -scale, -scale, -scale );  // grid lines at -1, -0.5, 0, 0.5, 1 (times scale)
 	const std::vector<float> f4 = cube.Flat4();
 	WideSet s;
 	s.b8.Build( (const bvhvec4*)f4.data(), cube.TriCount() );
@@ -265,19 +310,24 @@ TEST( Wide, AxisParallelRays )
 	for (int axis = 0; axis < 3; axis++) for (float a : coords) for (float b : coords) for (float sign : { 1.0f, -1.0f })
 	{
 		float o[3], d[3] = { 0, 0, 0 };
-		o[axis] = -3 * sign, o[( axis + 1 ) % 3] = a, o[( axis + 2 ) % 3] = b, d[axis] = sign;
+		o[axis] = -3 * sign * scale, o[( axis + 1 ) % 3] = a * scale, o[( axis + 2 ) % 3] = b * scale, d[axis] = sign;
 		rays.push_back( tbt::MakeORay( o[0], o[1], o[2], d[0], d[1], d[2], false ) );
 		d[( axis + 1 ) % 3] = -0.0f;  // negative zero components too
 		rays.push_back( tbt::MakeORay( o[0], o[1], o[2], d[0], d[1], d[2], false ) );
 	}
-	const std::vector<float> occT( rays.size(), 10.0f );
+	const std::vector<float> occT( rays.size(), 10.0f * scale );
 	// Rays along a face or an edge may legitimately differ between tests (a grazing hit): compare
 	// only against the bound, and require the many clean rays to hit.
-	CheckSet( s, "axis-parallel", rays, occT, 1e-5, false );
+	// Far from the origin a ray through a shared edge can miss both triangles of the float test and
+	// hit the face behind (it does so with the old slab test too): there only hits and misses count.
+	CheckSet( s, "axis-parallel", rays, occT, scale == 1.0f ? 1e-5 : 10.0 * scale, false );
 	size_t hits = 0;
 	for (const auto& h : tbt::TraceClosest( s.b8, rays )) hits += h.hit ? 1 : 0;
-	EXPECT_GT( hits, rays.size() / 2 );
+	EXPECT_GT( hits, rays.size() / 2 ) << "scale " << scale;
 }
+
+TEST( Wide, AxisParallelRays ) { AxisParallelRays( 1.0f ); }
+TEST( Wide, AxisParallelRaysFarFromTheOrigin ) { AxisParallelRays( 1e9f ); }
 
 // ---- small scenes: empty lanes, padded blocks, single leaves -------------------------------------------
 
