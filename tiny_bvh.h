@@ -1564,6 +1564,15 @@ inline bvhvec4slice IndexedSlice( const bvhvec4* vertices, const uint32_t* indic
 	return bvhvec4slice( vertices, primCount ? maxIndex + 1 : 0 );
 }
 
+// Every public triangle overload of Build, BuildQuick, BuildAVX and BuildHQ ends here: one input
+// description, then the builder (STYLE.md 3: thin forwards, no copy per builder).
+template <class Run> inline void BuildTriangles( BVH& bvh, const bvhvec4slice& verts, const uint32_t* indices, uint32_t primCount, Run run )
+{
+	BuildInput in;
+	in.verts = verts, in.indices = indices, in.primCount = primCount;
+	run( bvh, in );
+}
+
 // Box of primitive i, or false when it must stay out of the tree (see "odd input" at the top).
 inline bool PrimitiveBox( const BuildInput& in, uint32_t i, bvhvec3& bmin, bvhvec3& bmax )
 {
@@ -2014,24 +2023,17 @@ struct Builder
 
 void BVH::Build( const bvhvec4* vertices, uint32_t primCount ) { Build( bvhvec4slice( vertices, primCount * 3 ) ); }
 
-void BVH::Build( const bvhvec4slice& vertices )
-{
-	detail::BuildInput in;
-	in.verts = vertices, in.primCount = vertices.count / 3;
-	detail::Builder::Build( *this, in, false );
-}
-
+static void RunBinned( BVH& bvh, const detail::BuildInput& in ) { detail::Builder::Build( bvh, in, false ); }
+static void RunQuick( BVH& bvh, const detail::BuildInput& in ) { detail::Builder::Build( bvh, in, true ); }
+void BVH::Build( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, RunBinned ); }
 #ifndef NO_INDEXED_GEOMETRY
 void BVH::Build( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
 {
 	Build( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
 }
-
 void BVH::Build( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
 {
-	detail::BuildInput in;
-	in.verts = vertices, in.indices = indices, in.primCount = primCount;
-	detail::Builder::Build( *this, in, false );
+	detail::BuildTriangles( *this, vertices, indices, primCount, RunBinned );
 }
 #endif
 
@@ -2046,12 +2048,7 @@ void BVH::Build( void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ), uint32
 
 void BVH::BuildQuick( const bvhvec4* vertices, uint32_t primCount ) { BuildQuick( bvhvec4slice( vertices, primCount * 3 ) ); }
 
-void BVH::BuildQuick( const bvhvec4slice& vertices )
-{
-	detail::BuildInput in;
-	in.verts = vertices, in.primCount = vertices.count / 3;
-	detail::Builder::Build( *this, in, true );
-}
+void BVH::BuildQuick( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, RunQuick ); }
 
 // ==== [build.avx] ==================================================================================
 // BuildAVX: Build's algorithm (the same bins, the same SAH costs up to rounding, the same split
@@ -2415,24 +2412,15 @@ inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 
 void BVH::BuildAVX( const bvhvec4* vertices, uint32_t primCount ) { BuildAVX( bvhvec4slice( vertices, primCount * 3 ) ); }
 
-void BVH::BuildAVX( const bvhvec4slice& vertices )
-{
-	detail::BuildInput in;
-	in.verts = vertices, in.primCount = vertices.count / 3;
-	detail::Builder::BuildAVX( *this, in );
-}
-
+void BVH::BuildAVX( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, detail::Builder::BuildAVX ); }
 #ifndef NO_INDEXED_GEOMETRY
 void BVH::BuildAVX( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
 {
 	BuildAVX( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
 }
-
 void BVH::BuildAVX( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
 {
-	detail::BuildInput in;
-	in.verts = vertices, in.indices = indices, in.primCount = primCount;
-	detail::Builder::BuildAVX( *this, in );
+	detail::BuildTriangles( *this, vertices, indices, primCount, detail::Builder::BuildAVX );
 }
 #endif
 
@@ -2919,24 +2907,15 @@ inline void Builder::BuildSpatial( BVH& bvh, const BuildInput& in )
 
 void BVH::BuildHQ( const bvhvec4* vertices, uint32_t primCount ) { BuildHQ( bvhvec4slice( vertices, primCount * 3 ) ); }
 
-void BVH::BuildHQ( const bvhvec4slice& vertices )
-{
-	detail::BuildInput in;
-	in.verts = vertices, in.primCount = vertices.count / 3;
-	detail::Builder::BuildSpatial( *this, in );
-}
-
+void BVH::BuildHQ( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, detail::Builder::BuildSpatial ); }
 #ifndef NO_INDEXED_GEOMETRY
 void BVH::BuildHQ( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
 {
 	BuildHQ( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
 }
-
 void BVH::BuildHQ( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
 {
-	detail::BuildInput in;
-	in.verts = vertices, in.indices = indices, in.primCount = primCount;
-	detail::Builder::BuildSpatial( *this, in );
+	detail::BuildTriangles( *this, vertices, indices, primCount, detail::Builder::BuildSpatial );
 }
 #endif
 
