@@ -96,8 +96,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
       could overflow), indexed triangles whose index is outside the slice, and custom AABBs that are
       NaN, infinite, beyond +-1e37 or inverted are left out of the tree: they are never hit and
       Validate() does not expect them. idxCount counts the primitives that are in the tree.
-    - Degenerate (zero-area) triangles stay in the tree; a ray never hits them (the watertight test has
-      a zero determinant for them).
+    - Degenerate (zero-area) triangles stay in the tree; a ray never hits them (an exact test in double
+      finds coinciding or collinear vertices for a candidate hit; see Degenerate in [trav.common]).
     - Rays: the constructor normalises D and stores rD = 1 / D per component (IEEE: +-inf for +-0).
       Rays whose origin or direction holds a NaN or inf, or whose direction is zero, miss (Intersect
       returns 0 and leaves ray.hit untouched; IsOccluded returns false). Hits need 0 < t < ray.hit.t.
@@ -4746,6 +4746,17 @@ TINYBVH_INLINE int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const f
 // time, and also removes float overflow at large coordinates.
 // In double precision (BVH_Double; R = double) the same code shears and evaluates in double: the
 // products are no longer exact, so the test is watertight up to double rounding (not bit-exact).
+// True when the triangle has no area (coinciding or collinear vertices): such a triangle is never
+// hit. The shear above rounds each vertex on its own, which can give a collinear triangle a tiny
+// area in ray space, so the check is made in 3D: differences of floats and products of those are
+// exact in double, so the edge cross product is exactly zero for exactly collinear vertices. Only
+// candidate hits pay for it.
+template <class R> inline bool Degenerate( const R* a, const R* b, const R* c )
+{
+	const double ex = (double)b[0] - a[0], ey = (double)b[1] - a[1], ez = (double)b[2] - a[2];
+	const double fx = (double)c[0] - a[0], fy = (double)c[1] - a[1], fz = (double)c[2] - a[2];
+	return ey * fz == ez * fy && ez * fx == ex * fz && ex * fy == ey * fx;
+}
 template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R* p1, const R* p2, const RayQueryT<R>& q, R& t, R& u, R& v )
 {
 	const R az = p0[q.kz] - q.okz, bz = p1[q.kz] - q.okz, cz = p2[q.kz] - q.okz;
@@ -4758,6 +4769,7 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 	if (det == 0) return false;  // degenerate, or the ray lies in the triangle's plane
 	const double tt = ( U * az + V * bz + W * cz ) * q.sz / det;
 	if (!( tt > 0 && tt < t )) return false;
+	if (Degenerate( p0, p1, p2 )) return false;
 	t = (R)tt, u = (R)( V / det ), v = (R)( W / det );
 	return true;
 }
