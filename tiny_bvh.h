@@ -28,7 +28,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [layout.bvh4cpu] BVH4_CPU: 4-wide SSE traversal layout with SoA triangle leaves
     [layout.bvh8cpu] BVH8_CPU: 8-wide AVX2 traversal layout with SoA triangle leaves
     [layout.double] BVH_Double: double-precision BVH for RayEx
-    [layout.gpu]    BVH_GPU, BVH4_GPU, BVH8_CWBVH: the layouts the OpenCL kernels trace
+    [layout.gpu]    BVH_GPU, BVH4_GPU, BVH8_CWBVH, TLAS_GPU: the layouts the OpenCL kernels trace
     ---- implementation (after the include guard, only with TINYBVH_IMPLEMENTATION) ----
     [impl.math]     Ray constructors
     [impl.memory]   aligned allocation, error reporting, copy/move of BVH
@@ -52,6 +52,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [trav.gpu]      traversal of the GPU layouts, shared with the OpenCL kernels (kernels/), and
                     their CPU Intersect / IsOccluded that run the same code
     [tlas]          TLAS build and traversal (float and double), the BLAS layout dispatch, IntersectSphere
+    [tlas.gpu]      TLAS_GPU: BLASes packed into one block buffer, the TLAS over GPUInstances, CPU reference
     [stats]         SAHCost, EPOCost, NodeCount, LeafCount, PrimCount, Validate
     [io]            Save / Load: the versioned binary file format
 
@@ -127,6 +128,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
         Refit / Optimize / Save / Load / UsedBytes; members mbvh, bvh: SSE / AVX wide traversal
     BVH_GPU / BVH4_GPU / BVH8_CWBVH::Build / BuildHQ / BuildAVX / ConvertFrom(bvh or MBVH) / Intersect /
         IsOccluded (CPU reference of the OpenCL kernels in kernels/; same code); BVH8_CWBVH::Save / Load
+    TLAS_GPU::SetBLASes(gpuBlases, m) / ConvertFrom(cpuTlas) / Build(instances, n, gpuBlases, m) /
+        Intersect / IsOccluded   GPU TLAS over BVH_GPU / BVH4_GPU / BVH8_CWBVH BLASes (kernel trace_tlas)
     BVH::SAHCost(node)  NodeCount()  LeafCount()  PrimCount(node)  Validate(&why)
     BVH::Build(instances, n, blasList, m)  TLAS over BLASInstances of BVH / BVH_SoA / BVH4_CPU / BVH8_CPU /
                                      custom-geometry BVH / TLAS BLASes; traced by Intersect / IsOccluded
@@ -138,7 +141,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH::Refit()                     new boxes after the vertices moved (see "Animated geometry")
     BVH::Optimize(rounds, extreme)   reinsertion optimiser (Bittner et al. 2013), then CombineLeafs
     BVH::CombineLeafs(maxPrims)  SplitLeafs(maxPrims)  Compact()   leaf operations; repack depth first
-    BVH_Verbose::ConvertFrom(bvh) / Optimize / SAHCost / Validate; back with BVH::ConvertFrom(verbose)
+    BVH_Verbose::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Optimize /
+        SAHCost / Validate; member bvh; back with BVH::ConvertFrom(verbose)
     BVH::Save(file)  Load(file, verts, n)  Load(file, verts, indices, n)   checked files ([io])
 
 ==== Animated geometry: refit or rebuild ============================================================
@@ -161,6 +165,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     units. A BLAS may be a BVH (triangles or custom geometry), BVH_SoA, BVH4_CPU, BVH8_CPU or another
     TLAS; instance i is traced when ( ray.mask & inst[i].mask ) != 0. Double precision: BLASInstanceEx
     over BVH_Double BLASes, BVH_Double::Build( instances, n, blasList, m ), traced with RayEx.
+    On the GPU: TLAS_GPU ([layout.gpu], [tlas.gpu]) over BVH_GPU / BVH4_GPU / BVH8_CWBVH BLASes, traced
+    by the kernels trace_tlas / occluded_tlas (kernels/README.md: the four buffers and their packing).
 */
 
 #ifndef TINY_BVH_H_
@@ -491,7 +497,7 @@ public:
 	{
 		LAYOUT_UNDEFINED = 0, LAYOUT_BVH = 1, LAYOUT_BVH_VERBOSE = 2, LAYOUT_BVH_DOUBLE = 3, LAYOUT_BVH_SOA = 4,
 		LAYOUT_MBVH = 5, LAYOUT_BVH4_CPU = 6, LAYOUT_BVH8_CPU = 7, LAYOUT_BVH_GPU = 8, LAYOUT_BVH4_GPU = 9,
-		LAYOUT_CWBVH = 10
+		LAYOUT_CWBVH = 10, LAYOUT_TLAS_GPU = 11
 	};
 	BVHBase( BVHContext ctx = {} ) : context( ctx ) { lastError[0] = 0; }
 	/// The message of the most recent failure of this object, "" if there was none.
@@ -741,58 +747,11 @@ __attribute__( ( used ) ) static const int* const instIdxBitsRef = &InstIdxBitsC
 /// Binary BVH with parent pointers and free node slots: the working form of the optimizer and of
 /// leaf operations, where subtrees move. Not for tracing; convert back with BVH::ConvertFrom.
 /// Root at index 0; a node's children can sit anywhere (no pair rule).
-class BVH_Verbose : public BVHBase
-{
-public:
-	/// 48 bytes. Bounds sit at the same offsets as in BVH::BVHNode (0 and 16). Interior when
-	/// triCount == 0 (children left, right), else a leaf over primIdx[firstTri .. firstTri + triCount).
-	/// height: edges to the deepest leaf below (the optimizer keeps trees within TINYBVH_MAX_DEPTH).
-	struct BVHNode
-	{
-		bvhvec3 aabbMin; uint32_t left;
-		bvhvec3 aabbMax; uint32_t right;
-		uint32_t triCount, firstTri, parent, height;
-		bool isLeaf() const { return triCount > 0; }
-	};
-	BVH_Verbose( BVHContext ctx = {} ) : BVHBase( ctx ) { layout = LAYOUT_BVH_VERBOSE; }
-	BVH_Verbose( const BVH_Verbose& ) = delete;
-	BVH_Verbose& operator=( const BVH_Verbose& ) = delete;
-	~BVH_Verbose();
-
-	/// Copies the tree (nodes and indices) of a BVH; vertices stay borrowed. False on out of memory.
-	bool ConvertFrom( const BVH& original );
-	/// Insertion-based optimisation (Bittner, Hapala, Havran 2013, "Fast Insertion-Based
-	/// Optimization of Bounding Volume Hierarchies"): each round removes the interior nodes with the
-	/// worst area inefficiency and reinserts their two subtrees where a branch-and-bound search finds
-	/// the lowest SAH. A move that would raise the SAH is undone, so SAHCost() never rises. Runs at
-	/// most 'iterations' rounds (10% of the interior nodes each) and stops once a round gains less than
-	/// 0.01%. extreme: 25% per round, and every such node (and its children) is also moved as a whole:
-	/// a little lower SAH, about 6x the time. progress, when set, is called after every round.
-	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
-	float SAHCost( uint32_t nodeIdx = 0 ) const;  // as BVH::SAHCost
-	/// Parent links, child boxes inside parents, leaf ranges in primIdx, depth. False with a reason.
-	bool Validate( std::string* reason = nullptr ) const;
-
-	BVHNode* bvhNode = nullptr;              // the nodes; root at 0
-	uint32_t* primIdx = nullptr;             // primitive indices, referenced by leaves
-	uint32_t usedNodes = 0, allocatedNodes = 0;
-	bvhvec4slice verts;                      // borrowed from the BVH it came from
-	const uint32_t* vertIdx = nullptr;
-	void ( *customGetAABB )( const unsigned, bvhvec3&, bvhvec3& ) = nullptr;
-	bool refittable = true;                  // carried over from the BVH (false for SBVH trees)
-
-private:
-	friend struct detail::Maintenance;
-	void Release();
-};
-
-// ==== [layout.mbvh] ================================================================================
-
 namespace detail {
 
 // ConvertedBuilds<Layout>: the public Build / BuildHQ / BuildAVX overloads of every layout that is
-// made by converting a binary BVH (MBVH, BVH4_CPU, BVH8_CPU, and any other such layout: BVH_SoA, the
-// GPU layouts). Each overload builds the layout's member 'bvh' with the same-named BVH call, then
+// made by converting a binary BVH (BVH_Verbose, MBVH, BVH4_CPU, BVH8_CPU, and any other such layout:
+// BVH_SoA, the GPU layouts). Each overload builds the layout's member 'bvh' with the same-named BVH call, then
 // calls layout.ConvertFrom( layout.bvh ). Use: class X : public BVHBase, public
 // detail::ConvertedBuilds<X> { ... BVH bvh; void ConvertFrom( const BVH& ); ... };
 // Source is a template parameter only so that a BVH call is looked up when it is used: a layout
@@ -825,6 +784,61 @@ private:
 };
 
 } // namespace detail
+
+class BVH_Verbose : public BVHBase, public detail::ConvertedBuilds<BVH_Verbose>
+{
+public:
+	/// 48 bytes. Bounds sit at the same offsets as in BVH::BVHNode (0 and 16). Interior when
+	/// triCount == 0 (children left, right), else a leaf over primIdx[firstTri .. firstTri + triCount).
+	/// height: edges to the deepest leaf below (the optimizer keeps trees within TINYBVH_MAX_DEPTH).
+	struct BVHNode
+	{
+		bvhvec3 aabbMin; uint32_t left;
+		bvhvec3 aabbMax; uint32_t right;
+		uint32_t triCount, firstTri, parent, height;
+		bool isLeaf() const { return triCount > 0; }
+	};
+	BVH_Verbose( BVHContext ctx = {} ) : BVHBase( ctx ), bvh( ctx ) { layout = LAYOUT_BVH_VERBOSE; }
+	BVH_Verbose( const BVH_Verbose& ) = delete;
+	BVH_Verbose& operator=( const BVH_Verbose& ) = delete;
+	~BVH_Verbose();
+
+	/// Copies the tree (nodes and indices) of a BVH, and the BVH itself into bvh unless it is that
+	/// member; vertices stay borrowed. False on out of memory. Build / BuildHQ / BuildAVX (the four
+	/// overloads each, detail::ConvertedBuilds) build bvh and convert it.
+	bool ConvertFrom( const BVH& original );
+	/// Closest hit / any hit, as BVH::Intersect / IsOccluded on the same tree (the same box and
+	/// triangle tests, nodes read through left / right): to check an edited tree, not for speed.
+	int32_t Intersect( Ray& ray ) const;
+	bool IsOccluded( const Ray& ray ) const;
+	/// Insertion-based optimisation (Bittner, Hapala, Havran 2013, "Fast Insertion-Based
+	/// Optimization of Bounding Volume Hierarchies"): each round removes the interior nodes with the
+	/// worst area inefficiency and reinserts their two subtrees where a branch-and-bound search finds
+	/// the lowest SAH. A move that would raise the SAH is undone, so SAHCost() never rises. Runs at
+	/// most 'iterations' rounds (10% of the interior nodes each) and stops once a round gains less than
+	/// 0.01%. extreme: 25% per round, and every such node (and its children) is also moved as a whole:
+	/// a little lower SAH, about 6x the time. progress, when set, is called after every round.
+	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
+	float SAHCost( uint32_t nodeIdx = 0 ) const;  // as BVH::SAHCost
+	/// Parent links, child boxes inside parents, leaf ranges in primIdx, depth. False with a reason.
+	bool Validate( std::string* reason = nullptr ) const;
+
+	BVHNode* bvhNode = nullptr;              // the nodes; root at 0
+	uint32_t* primIdx = nullptr;             // primitive indices, referenced by leaves
+	uint32_t usedNodes = 0, allocatedNodes = 0;
+	bvhvec4slice verts;                      // borrowed from the BVH it came from
+	const uint32_t* vertIdx = nullptr;
+	void ( *customGetAABB )( const unsigned, bvhvec3&, bvhvec3& ) = nullptr;
+	bool refittable = true;                  // carried over from the BVH (false for SBVH trees)
+	BVH bvh;                                 // the binary BVH this tree was made from (see ConvertFrom)
+
+private:
+	friend struct detail::Maintenance;
+	void Release();
+};
+
+// ==== [layout.mbvh] ================================================================================
+
 
 /// MBVH<M> (M = 4 or 8): the binary BVH collapsed into an M-wide tree, each node taking the children
 /// of its largest-area descendants until it has M ("Getting Rid of Packets", Wald, Benthin, Boulos
@@ -1028,7 +1042,8 @@ public:
 
 } // namespace detail
 
-/// BVH4_CPU: 4-wide nodes, leaves of 4-triangle SoA blocks, traced with SSE (detail::WideCPU<4>).
+/// BVH4_CPU: 4-wide nodes, leaves of 4-triangle SoA blocks, traced with SSE (detail::WideCPU<4>); with
+/// AVX at compile time, leaves of several blocks are tested two blocks at once.
 class BVH4_CPU : public detail::WideCPU<4>, public detail::ConvertedBuilds<BVH4_CPU>
 {
 public:
@@ -1174,20 +1189,48 @@ typedef struct TINYBVH_ALIGNED( 16 ) GPUNodeCW
 	uint32_t q[12];
 } GPUNodeCW;
 /// Ray record of the batch kernels, 32 bytes: origin, tmax (the query distance), direction (used as
-/// given; t is in units of its length).
+/// given; t is in units of its length), mask (read by the TLAS kernels only: instance i is traced when
+/// mask & its mask != 0, as Ray::mask on the CPU).
 typedef struct TINYBVH_ALIGNED( 16 ) GPURay
 {
 	float ox, oy, oz, tmax;
-	float dx, dy, dz; uint32_t pad;
+	float dx, dy, dz; uint32_t mask;
 } GPURay;
 /// Closest-hit result, 16 bytes: a miss leaves t = tmax and prim = 0xFFFFFFFF.
 typedef struct TINYBVH_ALIGNED( 16 ) GPUHit
 {
 	float t, u, v; uint32_t prim;
 } GPUHit;
+/// TLAS_GPU instance, 112 bytes, stored in the TLAS's leaf order (no indirection): the top three rows
+/// of the BLASInstance's transform (object to world) and invTransform (world to object), row-major
+/// (the last row of an accepted instance is 0 0 0 1); blas: index into the GPUBLAS table; mask: as
+/// BLASInstance::mask; inst: the index of the BLASInstance, which a hit reports.
+typedef struct TINYBVH_ALIGNED( 16 ) GPUInstance
+{
+	float transform[12];
+	float invTransform[12];
+	uint32_t blas, mask, inst, pad;
+} GPUInstance;
+/// What a GPUBLAS holds (GPUBLAS::layout).
+enum GPUBLASLayout { GPU_BLAS_BVH2 = 0, GPU_BLAS_BVH4 = 1, GPU_BLAS_CWBVH = 2 };
+/// One BLAS of a TLAS_GPU, 16 bytes: its layout and where its data starts in the shared buffer of
+/// 16-byte blocks (TLAS_GPU::blasData): nodeBlock is its first node (BVH4_GPU: its whole block
+/// buffer, nodes and triangles), triBlock its first GPUTriangle (BVH_GPU, BVH8_CWBVH).
+typedef struct TINYBVH_ALIGNED( 16 ) GPUBLAS
+{
+	uint32_t layout, nodeBlock, triBlock, pad;
+} GPUBLAS;
+/// Closest-hit result of the TLAS kernels, 32 bytes: the hit (prim: the BLAS's triangle) and the
+/// instance (a miss: t = tmax, prim = inst = 0xFFFFFFFF).
+typedef struct TINYBVH_ALIGNED( 16 ) GPUInstHit
+{
+	GPUHit hit;
+	uint32_t inst, pad[3];
+} GPUInstHit;
 // [gpu.shared.types] end
 static_assert( sizeof( GPUTriangle ) == 48 && sizeof( GPUNode2 ) == 64 && sizeof( GPUNode4 ) == 64, "GPU layout sizes" );
 static_assert( sizeof( GPUNodeCW ) == 80 && sizeof( GPURay ) == 32 && sizeof( GPUHit ) == 16, "GPU layout sizes" );
+static_assert( sizeof( GPUInstance ) == 112 && sizeof( GPUBLAS ) == 16 && sizeof( GPUInstHit ) == 32, "GPU TLAS sizes" );
 
 /// BVH_GPU: the binary BVH in the node format of GPUNode2, depth-first (the nearer-looking child
 /// first), triangles copied in leaf order. ConvertFrom is a single pass over the BVH.
@@ -1262,6 +1305,51 @@ private:
 	void Release();
 	bool LoadFile( const char* fileName, const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount );
 	uint64_t sourceHash = 0;                 // checksum of the vertices Save records
+};
+
+/// TLAS_GPU: instancing for the kernels. A TLAS (the BVH that BVH::Build( instances, ... ) makes on
+/// the CPU) in GPUNode2 nodes whose leaves hold GPUInstances (leaf ref = first instance, count =
+/// instances), over BLASes in any of the GPU layouts (BVH_GPU, BVH4_GPU, BVH8_CWBVH, mixed). Four
+/// plain buffers, uploaded as they are (kernels/tinybvh_cl.h, TLASScene): tlasNode, instances, blas
+/// (the GPUBLAS table) and blasData, every BLAS's nodes and triangles concatenated in 16-byte blocks
+/// at the offsets its GPUBLAS records (each layout's own buffers, unchanged: their internal indices
+/// are relative to those offsets). Two steps, so a per-frame TLAS rebuild does not repack BLASes:
+///   gpu.SetBLASes( gpuBlases, m );                          // once, and whenever a BLAS changes
+///   cpuTlas.Build( inst, n, cpuBlases, m ); gpu.ConvertFrom( cpuTlas );      // per frame
+/// cpuBlases[i] is the BVH gpuBlases[i] was converted from (its member bvh): the instance boxes come
+/// from it. Build( inst, n, gpuBlases, m ) does all of that with the BLASes' own bvh members.
+/// Hits as the CPU TLAS: prim is the BLAS's triangle, ray.hit.inst (or the top INST_IDX_BITS bits of
+/// prim) the instance, t in world units.
+class TLAS_GPU : public BVHBase
+{
+public:
+	TLAS_GPU( BVHContext ctx = {} ) : BVHBase( ctx ), tlas( ctx ) { layout = LAYOUT_TLAS_GPU; }
+	TLAS_GPU( const TLAS_GPU& ) = delete;
+	TLAS_GPU& operator=( const TLAS_GPU& ) = delete;
+	~TLAS_GPU();
+	/// Packs the BLASes (each a BVH_GPU, BVH4_GPU or BVH8_CWBVH; blasIdx indexes this list) into
+	/// blas / blasData. False (LastError) on a null or other layout, or no memory: no BLAS then.
+	bool SetBLASes( const BVHBase* const* blases, uint32_t count );
+	/// TLAS nodes and instances from a CPU TLAS over the same list of BLASes (in their CPU form).
+	/// False (LastError) when source is no TLAS, an instance's blasIdx is outside the SetBLASes list,
+	/// the tree is deeper than GPU_STACK_BVH2, or on no memory; every ray then misses.
+	bool ConvertFrom( const BVH& source );
+	/// SetBLASes( blases ), the CPU TLAS (member tlas) over their member bvh, ConvertFrom( tlas ).
+	/// The BLASes' bvh must hold their tree (not so after BVH8_CWBVH::Load: use the two steps then).
+	bool Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, uint32_t blasCount );
+	/// CPU reference of trace_tlas / occluded_tlas (the same code, [gpu.shared.trav]).
+	int32_t Intersect( Ray& ray ) const;
+	bool IsOccluded( const Ray& ray ) const;
+	BVH tlas;                                // the CPU TLAS that Build made
+	GPUNode2* tlasNode = nullptr;            // root at 0
+	GPUInstance* instances = nullptr;        // instCount, in leaf order
+	GPUBLAS* blas = nullptr;                 // blasCount
+	bvhvec4* blasData = nullptr;             // blasBlocks 16-byte blocks
+	uint32_t usedNodes = 0, instCount = 0, blasCount = 0, blasBlocks = 0;
+private:
+	void ReleaseTLAS();
+	void ReleaseBLASes();
+	BVHBase** cpuBlases = nullptr;           // Build's list of the BLASes' bvh members (tlas borrows it)
 };
 
 } // namespace tinybvh
@@ -1491,6 +1579,15 @@ inline f4 f4_add( f4 a, f4 b ) { return _mm_add_ps( a, b ); }
 inline f4 f4_sub( f4 a, f4 b ) { return _mm_sub_ps( a, b ); }
 inline f4 f4_mul( f4 a, f4 b ) { return _mm_mul_ps( a, b ); }
 inline void f4_store( float* p, f4 a ) { _mm_storeu_ps( p, a ); }
+// Refit's check of a leaf, on x, y, z: sum (of the vertices) is finite, lo >= -1e37, hi <= 1e37.
+inline bool f4_usable_box( f4 sum, f4 lo, f4 hi )
+{
+	const __m128 ok = _mm_and_ps( _mm_cmpeq_ps( _mm_sub_ps( sum, sum ), _mm_setzero_ps() ),
+		_mm_and_ps( _mm_cmpge_ps( lo, _mm_set1_ps( -1e37f ) ), _mm_cmple_ps( hi, _mm_set1_ps( 1e37f ) ) ) );
+	return ( _mm_movemask_ps( ok ) & 7 ) == 7;
+}
+// p[0..2] = a.xyz, p[3] kept (a node's box row beside its leftFirst / triCount): one 16-byte store.
+inline void f4_store3( float* p, f4 a ) { _mm_storeu_ps( p, _mm_shuffle_ps( a, _mm_unpackhi_ps( a, _mm_loadu_ps( p ) ), _MM_SHUFFLE( 3, 0, 1, 0 ) ) ); }
 #else
 struct f4 { float v[4]; };
 inline f4 f4_load( const float* p ) { return f4{ { p[0], p[1], p[2], p[3] } }; }
@@ -1499,13 +1596,19 @@ inline f4 f4_set( float a ) { return f4{ { a, a, a, a } }; }
 inline f4 f4_load4( float a, float b, float c, float d ) { return f4{ { a, b, c, d } }; }
 #define TINYBVH_F4_OP( name, expr ) \
 	inline f4 name( f4 a, f4 b ) { f4 r; for (int i = 0; i < 4; i++) { const float x = a.v[i], y = b.v[i]; r.v[i] = expr; } return r; }
-TINYBVH_F4_OP( f4_min, y < x ? y : x )  // same NaN/tie behaviour as _mm_min_ps( a, b )
-TINYBVH_F4_OP( f4_max, y > x ? y : x )
+TINYBVH_F4_OP( f4_min, x < y ? x : y )  // as _mm_min_ps( a, b ): b on a NaN in either, and on ties
+TINYBVH_F4_OP( f4_max, x > y ? x : y )  // as _mm_max_ps( a, b )
 TINYBVH_F4_OP( f4_add, x + y )
 TINYBVH_F4_OP( f4_sub, x - y )
 TINYBVH_F4_OP( f4_mul, x * y )
 #undef TINYBVH_F4_OP
 inline void f4_store( float* p, f4 a ) { for (int i = 0; i < 4; i++) p[i] = a.v[i]; }
+inline void f4_store3( float* p, f4 a ) { for (int i = 0; i < 3; i++) p[i] = a.v[i]; }
+inline bool f4_usable_box( f4 sum, f4 lo, f4 hi )
+{
+	for (int i = 0; i < 3; i++) if (!( sum.v[i] - sum.v[i] == 0 && lo.v[i] >= -1e37f && hi.v[i] <= 1e37f )) return false;
+	return true;
+}
 #endif
 
 // A box in f4 form, plus the bounds of the 'centroid sums' (bmin + bmax) of what it holds. Builders
@@ -2021,21 +2124,28 @@ struct Builder
 
 } // namespace detail
 
-void BVH::Build( const bvhvec4* vertices, uint32_t primCount ) { Build( bvhvec4slice( vertices, primCount * 3 ) ); }
+// The triangle overloads of a builder (Build, BuildQuick, BuildAVX, BuildHQ) differ only in the
+// entry point they hand to BuildTriangles: one definition serves all (undefined after BuildHQ's).
+#define TINYBVH_TRIANGLE_BUILDS_FLAT( NAME, ENTRY ) \
+	void BVH::NAME( const bvhvec4* vertices, uint32_t primCount ) { NAME( bvhvec4slice( vertices, primCount * 3 ) ); } \
+	void BVH::NAME( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, ENTRY ); }
+#ifndef NO_INDEXED_GEOMETRY
+#define TINYBVH_TRIANGLE_BUILDS( NAME, ENTRY ) TINYBVH_TRIANGLE_BUILDS_FLAT( NAME, ENTRY ) \
+	void BVH::NAME( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount ) \
+	{ \
+		NAME( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount ); \
+	} \
+	void BVH::NAME( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount ) \
+	{ \
+		detail::BuildTriangles( *this, vertices, indices, primCount, ENTRY ); \
+	}
+#else
+#define TINYBVH_TRIANGLE_BUILDS( NAME, ENTRY ) TINYBVH_TRIANGLE_BUILDS_FLAT( NAME, ENTRY )
+#endif
 
 static void RunBinned( BVH& bvh, const detail::BuildInput& in ) { detail::Builder::Build( bvh, in, false ); }
 static void RunQuick( BVH& bvh, const detail::BuildInput& in ) { detail::Builder::Build( bvh, in, true ); }
-void BVH::Build( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, RunBinned ); }
-#ifndef NO_INDEXED_GEOMETRY
-void BVH::Build( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
-{
-	Build( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
-}
-void BVH::Build( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
-{
-	detail::BuildTriangles( *this, vertices, indices, primCount, RunBinned );
-}
-#endif
+TINYBVH_TRIANGLE_BUILDS( Build, RunBinned )
 
 #ifndef NO_CUSTOM_GEOMETRY
 void BVH::Build( void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ), uint32_t primCount )
@@ -2046,9 +2156,7 @@ void BVH::Build( void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ), uint32
 }
 #endif
 
-void BVH::BuildQuick( const bvhvec4* vertices, uint32_t primCount ) { BuildQuick( bvhvec4slice( vertices, primCount * 3 ) ); }
-
-void BVH::BuildQuick( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, RunQuick ); }
+TINYBVH_TRIANGLE_BUILDS_FLAT( BuildQuick, RunQuick )
 
 // ==== [build.avx] ==================================================================================
 // BuildAVX: Build's algorithm (the same bins, the same SAH costs up to rounding, the same split
@@ -2410,19 +2518,7 @@ inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 
 } // namespace detail
 
-void BVH::BuildAVX( const bvhvec4* vertices, uint32_t primCount ) { BuildAVX( bvhvec4slice( vertices, primCount * 3 ) ); }
-
-void BVH::BuildAVX( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, detail::Builder::BuildAVX ); }
-#ifndef NO_INDEXED_GEOMETRY
-void BVH::BuildAVX( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
-{
-	BuildAVX( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
-}
-void BVH::BuildAVX( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
-{
-	detail::BuildTriangles( *this, vertices, indices, primCount, detail::Builder::BuildAVX );
-}
-#endif
+TINYBVH_TRIANGLE_BUILDS( BuildAVX, detail::Builder::BuildAVX )
 
 // ==== [build.sweep] ================================================================================
 // Full-sweep SAH (MacDonald and Booth 1990), the quality baseline of the BVH-quality article: every
@@ -2905,19 +3001,9 @@ inline void Builder::BuildSpatial( BVH& bvh, const BuildInput& in )
 
 } // namespace detail
 
-void BVH::BuildHQ( const bvhvec4* vertices, uint32_t primCount ) { BuildHQ( bvhvec4slice( vertices, primCount * 3 ) ); }
-
-void BVH::BuildHQ( const bvhvec4slice& vertices ) { detail::BuildTriangles( *this, vertices, nullptr, vertices.count / 3, detail::Builder::BuildSpatial ); }
-#ifndef NO_INDEXED_GEOMETRY
-void BVH::BuildHQ( const bvhvec4* vertices, const uint32_t* indices, uint32_t primCount )
-{
-	BuildHQ( detail::IndexedSlice( vertices, indices, primCount ), indices, primCount );
-}
-void BVH::BuildHQ( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount )
-{
-	detail::BuildTriangles( *this, vertices, indices, primCount, detail::Builder::BuildSpatial );
-}
-#endif
+TINYBVH_TRIANGLE_BUILDS( BuildHQ, detail::Builder::BuildSpatial )
+#undef TINYBVH_TRIANGLE_BUILDS
+#undef TINYBVH_TRIANGLE_BUILDS_FLAT
 
 // ==== [refit] ======================================================================================
 // Every producer (the builders, Compact, CombineLeafs, SplitLeafs, ConvertFrom( BVH_Verbose ), Load)
@@ -2954,12 +3040,7 @@ template <bool WIDE> inline f4 LoadVertex( const bvhvec4slice& v, uint32_t i )
 	return WIDE ? f4_load( p ) : f4_load4( p[0], p[1], p[2], 0 );
 }
 
-inline void StoreBox( BVH::BVHNode& n, f4 lo, f4 hi )
-{
-	float a[4], b[4];
-	f4_store( a, lo ), f4_store( b, hi );
-	n.aabbMin = bvhvec3( a[0], a[1], a[2] ), n.aabbMax = bvhvec3( b[0], b[1], b[2] );
-}
+inline void StoreBox( BVH::BVHNode& n, f4 lo, f4 hi ) { f4_store3( &n.aabbMin.x, lo ), f4_store3( &n.aabbMax.x, hi ); }
 
 // MODE 0: triangles, 1: indexed triangles, 2: custom geometry; WIDE: vertex stride >= 16. Fills interior (the count) and usable
 // (false if a primitive in the tree is now unusable); false at the first node that breaks the
@@ -2981,7 +3062,7 @@ template <int MODE, bool WIDE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& 
 			if (c <= i || c + 1 >= used) { badNode = i; return false; }
 			interior++;
 			const float *a = &nodes[c].aabbMin.x, *b = &nodes[c + 1].aabbMin.x;
-			StoreBox( n, f4_min( f4_load3( a ), f4_load3( b ) ), f4_max( f4_load3( a + 4 ), f4_load3( b + 4 ) ) );
+			StoreBox( n, f4_min( f4_load( a ), f4_load( b ) ), f4_max( f4_load( a + 4 ), f4_load( b + 4 ) ) );  // lane 3 unused
 			continue;
 		}
 		if ((uint64_t)n.leftFirst + n.triCount > refs) { badNode = i; return false; }
@@ -3004,10 +3085,7 @@ template <int MODE, bool WIDE> bool Maintenance::RefitPass( BVH& bvh, uint32_t& 
 				lo = f4_min( f4_min( lo, v0 ), f4_min( v1, v2 ) ), hi = f4_max( f4_max( hi, v0 ), f4_max( v1, v2 ) );
 				poison = f4_add( poison, f4_add( v0, f4_add( v1, v2 ) ) );  // min/max may drop a NaN; a sum never does
 			}
-			float q[4], a[4], b[4];
-			f4_store( q, f4_sub( poison, poison ) ), f4_store( a, lo ), f4_store( b, hi );
-			for (int k = 0; k < 3 && fast; k++)  // q: 0 unless the sum went NaN or inf (huge values: the slow path decides)
-				fast = q[k] == 0 && a[k] >= -1e37f && b[k] <= 1e37f;
+			fast = fast && f4_usable_box( poison, lo, hi );
 		}
 		if (!fast)  // custom geometry, or a primitive to leave out: the build's rules, one by one
 		{
@@ -3309,6 +3387,11 @@ bool Maintenance::ConvertToVerbose( BVH_Verbose& out, const BVH& bvh )
 {
 	out.Release();
 	out.lastError[0] = 0;
+	if (&bvh != &out.bvh)
+	{
+		out.bvh = bvh;
+		if (out.bvh.LastError()[0]) { out.Fail( out.bvh.LastError() ); return false; }
+	}
 	out.verts = bvh.verts, out.vertIdx = bvh.vertIdx, out.customGetAABB = bvh.customGetAABB, out.refittable = bvh.refittable;
 	out.triCount = bvh.triCount, out.c_trav = bvh.c_trav, out.c_int = bvh.c_int, out.aabbMin = bvh.aabbMin, out.aabbMax = bvh.aabbMax;
 	if (!bvh.bvhNode || bvh.idxCount == 0 || bvh.usedNodes == 0) return true;  // empty: no nodes
@@ -3707,11 +3790,12 @@ bool BVH::Optimize( uint32_t iterations, bool extreme, OptimizeProgress progress
 	lastError[0] = 0;
 	if (!bvhNode || idxCount == 0) return true;
 	const float before = SAHCost();
-	BVH work( *this );  // the optimised tree replaces this one only if it is better
-	if (work.lastError[0]) { Fail( work.lastError ); return false; }
 	// (Splitting leaves into single primitives first, optimising and recombining was measured too:
 	// no better than optimising the leaves as built, and slower.)
 	BVH_Verbose verbose( context );
+	verbose.bvh = *this;  // the work copy: the optimised tree replaces this one only if it is better
+	BVH& work = verbose.bvh;
+	if (work.lastError[0]) { Fail( work.lastError ); return false; }
 	bool ok = verbose.ConvertFrom( work ) && verbose.Optimize( iterations, extreme, progress, userdata ) && work.ConvertFrom( verbose );
 	if (ok) ok = work.CombineLeafs();  // moved subtrees can make cheaper leaves
 	if (!ok) { Fail( verbose.LastError()[0] ? verbose.LastError() : work.LastError() ); return false; }
@@ -4171,6 +4255,51 @@ template <class T> struct GPUGrowable
 	}
 };
 
+// GPUNode2 slots a binary BVH needs: a binary tree of L leaves has L - 1 interior nodes (at least 1).
+inline uint32_t GPUNode2Slots( const BVH& bvh ) { return bvh.usedNodes / 2 + 1; }
+
+// The depth-first packing of a binary BVH into GPUNode2 nodes (BVH_GPU over triangles, TLAS_GPU over
+// instances): leaf( node ) stores the items of a leaf and returns the index of the first. nodes has
+// GPUNode2Slots( bvh ) entries; used: the nodes written (the root, 0, at least: an empty tree is one
+// node of two empty children). Returns why it failed, or nullptr.
+template <class Leaf> const char* PackGPUNode2( const BVH& bvh, GPUNode2* nodes, uint32_t& used, Leaf&& leaf )
+{
+	const BVH::BVHNode* src = bvh.bvhNode;
+	const uint32_t slots = GPUNode2Slots( bvh );
+	const GPUNode2 empty = { 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0, 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0 };
+	nodes[0] = empty;
+	used = 1;
+	if (bvh.idxCount == 0) return nullptr;
+	// child c of node into side 0 (left) / 1 (right) of dst; an interior child gets its slot later
+	auto place = [&]( GPUNode2& dst, const int side, const BVH::BVHNode& c ) {
+		float* box = side ? &dst.rminx : &dst.lminx;
+		box[0] = c.aabbMin.x, box[1] = c.aabbMin.y, box[2] = c.aabbMin.z, box[4] = c.aabbMax.x, box[5] = c.aabbMax.y, box[6] = c.aabbMax.z;
+		( side ? dst.rightCount : dst.leftCount ) = c.triCount;
+		if (c.isLeaf()) ( side ? dst.right : dst.left ) = leaf( c );
+	};
+	if (src[0].isLeaf()) { place( nodes[0], 0, src[0] ); return nullptr; }
+	// depth first: each interior node takes the next slot when it is popped (left subtree first)
+	struct Item { uint32_t src, parent, side, depth; } stack[2 * GPU_STACK_BVH2 + 2];
+	uint32_t sp = 0;
+	stack[sp++] = { 0, 0, 2, 1 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		if (it.depth > GPU_STACK_BVH2) return "GPU layouts: the tree is deeper than the kernel stack (GPU_STACK_BVH2)";
+		if (used >= slots) return "GPU layouts: the source tree is malformed (more interior nodes than slots)";
+		const uint32_t self = it.side == 2 ? 0 : used++;
+		if (it.side == 0) nodes[it.parent].left = self;
+		if (it.side == 1) nodes[it.parent].right = self;
+		GPUNode2& node = nodes[self];
+		node = empty;
+		const BVH::BVHNode &l = src[src[it.src].leftFirst], &r = src[src[it.src].leftFirst + 1];
+		place( node, 0, l ), place( node, 1, r );
+		if (!r.isLeaf()) stack[sp++] = { src[it.src].leftFirst + 1, self, 1, it.depth + 1 };
+		if (!l.isLeaf()) stack[sp++] = { src[it.src].leftFirst, self, 0, it.depth + 1 };
+	}
+	return nullptr;
+}
+
 } // namespace detail
 
 void BVH_GPU::Release()
@@ -4188,46 +4317,17 @@ bool BVH_GPU::ConvertFrom( const BVH& source )
 	triCount = bvh.triCount, idxCount = bvh.idxCount, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
 	c_trav = bvh.c_trav, c_int = bvh.c_int;
 	if (const char* why = detail::GPUSourceProblem( bvh )) { Fail( why ); idxCount = 0; return false; }
-	const BVH::BVHNode* src = bvh.bvhNode;
-	const uint32_t interior = bvh.usedNodes / 2 + 1;  // a binary tree of L leaves has L - 1 interior nodes
-	bvhNode = (GPUNode2*)Allocate( (size_t)interior * sizeof( GPUNode2 ) );
+	bvhNode = (GPUNode2*)Allocate( (size_t)detail::GPUNode2Slots( bvh ) * sizeof( GPUNode2 ) );
 	tris = (GPUTriangle*)Allocate( (size_t)( idxCount ? idxCount : 1 ) * sizeof( GPUTriangle ) );
 	if (!bvhNode || !tris) { Release(); idxCount = 0; return false; }
-	const GPUNode2 empty = { 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0, 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0 };
-	bvhNode[0] = empty;
-	usedNodes = 1;
-	if (idxCount == 0) return true;
 	uint32_t triCursor = 0;
-	// child c of node into side 0 (left) / 1 (right) of dst; an interior child gets its slot later
-	auto place = [&]( GPUNode2& dst, const int side, const BVH::BVHNode& c ) {
-		float* box = side ? &dst.rminx : &dst.lminx;
-		box[0] = c.aabbMin.x, box[1] = c.aabbMin.y, box[2] = c.aabbMin.z, box[4] = c.aabbMax.x, box[5] = c.aabbMax.y, box[6] = c.aabbMax.z;
-		( side ? dst.rightCount : dst.leftCount ) = c.triCount;
-		if (!c.isLeaf()) return;
-		( side ? dst.right : dst.left ) = triCursor;
-		for (uint32_t i = 0; i < c.triCount; i++)
-			detail::GPUFillTriangle( tris[triCursor++], bvh, bvh.primIdx[c.leftFirst + i], i + 1 == c.triCount );
-	};
-	if (src[0].isLeaf()) { place( bvhNode[0], 0, src[0] ); return true; }
-	// depth first: each interior node takes the next slot when it is popped (left subtree first)
-	struct Item { uint32_t src, parent, side, depth; } stack[2 * GPU_STACK_BVH2 + 2];
-	uint32_t sp = 0;
-	stack[sp++] = { 0, 0, 2, 1 };
-	while (sp > 0)
-	{
-		const Item it = stack[--sp];
-		if (it.depth > GPU_STACK_BVH2) { Fail( "BVH_GPU::ConvertFrom: the tree is deeper than the kernel stack (GPU_STACK_BVH2)" ); Release(); idxCount = 0; return false; }
-		if (usedNodes >= interior) { Fail( "BVH_GPU::ConvertFrom: the source tree is malformed (more interior nodes than slots)" ); Release(); idxCount = 0; return false; }
-		const uint32_t self = it.side == 2 ? 0 : usedNodes++;
-		if (it.side == 0) bvhNode[it.parent].left = self;
-		if (it.side == 1) bvhNode[it.parent].right = self;
-		GPUNode2& node = bvhNode[self];
-		node = empty;
-		const BVH::BVHNode &l = src[src[it.src].leftFirst], &r = src[src[it.src].leftFirst + 1];
-		place( node, 0, l ), place( node, 1, r );
-		if (!r.isLeaf()) stack[sp++] = { src[it.src].leftFirst + 1, self, 1, it.depth + 1 };
-		if (!l.isLeaf()) stack[sp++] = { src[it.src].leftFirst, self, 0, it.depth + 1 };
-	}
+	const char* why = detail::PackGPUNode2( bvh, bvhNode, usedNodes, [&]( const BVH::BVHNode& leaf ) {
+		for (uint32_t i = 0; i < leaf.triCount; i++)
+			detail::GPUFillTriangle( tris[triCursor + i], bvh, bvh.primIdx[leaf.leftFirst + i], i + 1 == leaf.triCount );
+		triCursor += leaf.triCount;
+		return triCursor - leaf.triCount;
+	} );
+	if (why) { Fail( why ); Release(); idxCount = 0; return false; }
 	return true;
 }
 
@@ -4648,7 +4748,7 @@ template <class R, class V> TINYBVH_INLINE bool SetupQueryT( const V& O, const V
 	q.kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
 	q.kx = q.kz == 2 ? 0 : q.kz + 1, q.ky = q.kx == 2 ? 0 : q.kx + 1;
 	if (Axis( D, q.kz ) < 0) std::swap( q.kx, q.ky );  // keep the winding, as the paper does
-	q.sz = R( 1 ) / Axis( D, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;
+	q.sz = Axis( rD, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
 	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
 	return true;
 }
@@ -4695,6 +4795,12 @@ template <class R> TINYBVH_INLINE R BoxEntryT( const R* b, const RayQueryT<R>& q
 }
 TINYBVH_INLINE float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float tmax ) { return BoxEntryT( &node.aabbMin.x, q, tmax ); }
 
+// The octant of a ray: bit a is set where rD[a] is negative (-0.0 included). Loops over the pair
+// layouts are instantiated per octant (WithOctant below), so which plane of a slab is near becomes a
+// lane order fixed at compile time instead of a select per node and axis (measured: BVH::Intersect
+// 8-11% faster on bunny and samurai_monastry). kAnyOctant: the signs are read at run time (q.sign4).
+constexpr uint32_t kAnyOctant = 8;
+
 #if TINYBVH_SSE
 // BoxEntry for both children of a pair at once (they are adjacent: 64 bytes). The four boxes are
 // transposed to per-axis vectors [min1, max1, min2, max2]; where D is negative the min/max lanes are
@@ -4710,31 +4816,80 @@ TINYBVH_INLINE __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 #endif
 }
 
-// The test on per-axis vectors [min1, max1, min2, max2]: BVH_SoA stores its nodes in this form, the
-// BVH's sibling pairs are transposed into it (BoxPair below).
-TINYBVH_INLINE int BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
+// The test on per-axis vectors whose lanes are already [near 1, far 1, near 2, far 2].
+TINYBVH_INLINE int BoxPairNearFar( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
-	__m128 m = _mm_setr_ps( 0, -tmax, 0, -tmax );
-	for (int a = 0; a < 3; a++)
-	{
-		const __m128 planes = SelectSSE( axis[a], _mm_shuffle_ps( axis[a], axis[a], _MM_SHUFFLE( 2, 3, 0, 1 ) ), q.sign4[a] );
-		m = _mm_max_ps( _mm_mul_ps( _mm_sub_ps( planes, q.o4[a] ), q.r4[a] ), m );
-	}
+	const __m128 tx = _mm_mul_ps( _mm_sub_ps( axis[0], q.o4[0] ), q.r4[0] );
+	const __m128 ty = _mm_mul_ps( _mm_sub_ps( axis[1], q.o4[1] ), q.r4[1] );
+	const __m128 tz = _mm_mul_ps( _mm_sub_ps( axis[2], q.o4[2] ), q.r4[2] );
+	// _mm_max_ps returns its second operand when either is NaN: a NaN slab distance (origin on the
+	// plane of a zero direction component) must meet an operand that is never NaN, hence this order.
+	const __m128 m = _mm_max_ps( tz, _mm_max_ps( ty, _mm_max_ps( tx, _mm_setr_ps( 0, -tmax, 0, -tmax ) ) ) );
 	const __m128 flipped = _mm_xor_ps( _mm_shuffle_ps( m, m, _MM_SHUFFLE( 2, 3, 0, 1 ) ), _mm_set1_ps( -0.0f ) );
 	d1 = _mm_cvtss_f32( m ), d2 = _mm_cvtss_f32( _mm_movehl_ps( m, m ) );
 	return _mm_movemask_ps( _mm_cmple_ps( m, flipped ) ) & 5;
 }
 
-TINYBVH_INLINE int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
+template <uint32_t OCT, int A> TINYBVH_INLINE __m128 NearFar( const __m128 v, const RayQuery& q )
+{
+	const __m128 swapped = _mm_shuffle_ps( v, v, _MM_SHUFFLE( 2, 3, 0, 1 ) );
+	if constexpr (OCT == kAnyOctant) return SelectSSE( v, swapped, q.sign4[A] );
+	else return ( OCT >> A ) & 1 ? swapped : v;
+}
+
+// On per-axis vectors [min1, max1, min2, max2]: BVH_SoA stores its nodes in this form.
+template <uint32_t OCT> TINYBVH_INLINE int BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
+{
+	const __m128 nearFar[3] = { NearFar<OCT, 0>( axis[0], q ), NearFar<OCT, 1>( axis[1], q ), NearFar<OCT, 2>( axis[2], q ) };
+	return BoxPairNearFar( nearFar, q, tmax, d1, d2 );
+}
+
+// A BVH sibling pair, transposed to per-axis vectors; with a known octant the transpose's last
+// shuffle puts the near plane first (one instruction, the same count as without the swap).
+template <uint32_t OCT> TINYBVH_INLINE int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
 	const float* p = &pair->aabbMin.x;
 	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
-	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );
-	const __m128 ab1 = _mm_unpackhi_ps( A, B ), cd1 = _mm_unpackhi_ps( C, D );
-	const __m128 axis[3] = { _mm_movelh_ps( ab0, cd0 ), _mm_movehl_ps( cd0, ab0 ), _mm_movelh_ps( ab1, cd1 ) };
-	return BoxPairAxes( axis, q, tmax, d1, d2 );
+	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );  // [min x, max x, min y, max y]
+	const __m128 ab1 = _mm_unpackhi_ps( A, B ), cd1 = _mm_unpackhi_ps( C, D );  // [min z, max z, -, -]
+	if constexpr (OCT == kAnyOctant)
+	{
+		const __m128 axis[3] = { _mm_movelh_ps( ab0, cd0 ), _mm_movehl_ps( cd0, ab0 ), _mm_movelh_ps( ab1, cd1 ) };
+		return BoxPairAxes<kAnyOctant>( axis, q, tmax, d1, d2 );
+	}
+	else
+	{
+		constexpr int X = OCT & 1 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
+		constexpr int Y = OCT & 2 ? _MM_SHUFFLE( 2, 3, 2, 3 ) : _MM_SHUFFLE( 3, 2, 3, 2 );
+		constexpr int Z = OCT & 4 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
+		const __m128 nearFar[3] = { _mm_shuffle_ps( ab0, cd0, X ), _mm_shuffle_ps( ab0, cd0, Y ), _mm_shuffle_ps( ab1, cd1, Z ) };
+		return BoxPairNearFar( nearFar, q, tmax, d1, d2 );
+	}
 }
 #endif
+
+// Calls f( std::integral_constant<uint32_t, OCT>() ) with the octant of direction rD (see
+// kAnyOctant): the traversal loops of the pair layouts are instantiated once per octant. Without
+// SSE there is nothing to specialise, and f gets kAnyOctant.
+template <class F> TINYBVH_INLINE decltype( auto ) WithOctant( const bvhvec3& rD, F&& f )
+{
+#if TINYBVH_SSE
+	switch (( std::signbit( rD.x ) ? 1u : 0u ) | ( std::signbit( rD.y ) ? 2u : 0u ) | ( std::signbit( rD.z ) ? 4u : 0u ))
+	{
+	case 0: return f( std::integral_constant<uint32_t, 0>() );
+	case 1: return f( std::integral_constant<uint32_t, 1>() );
+	case 2: return f( std::integral_constant<uint32_t, 2>() );
+	case 3: return f( std::integral_constant<uint32_t, 3>() );
+	case 4: return f( std::integral_constant<uint32_t, 4>() );
+	case 5: return f( std::integral_constant<uint32_t, 5>() );
+	case 6: return f( std::integral_constant<uint32_t, 6>() );
+	default: return f( std::integral_constant<uint32_t, 7>() );
+	}
+#else
+	(void)rD;
+	return f( std::integral_constant<uint32_t, kAnyOctant>() );
+#endif
+}
 
 // Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection": shear the triangle into ray
 // space (in float: a vertex gets the same sheared value in every triangle that shares it), then
@@ -4863,17 +5018,19 @@ template <class Node, class R, class Query> struct BinaryTree
 		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
 	}
 };
-struct BVHTree : BinaryTree<BVH::BVHNode, float, RayQuery>
+// The BVH, for rays of octant OCT (see WithOctant); BVHTree reads the signs at run time.
+template <uint32_t OCT> struct BVHTreeT : BinaryTree<BVH::BVHNode, float, RayQuery>
 {
 #if TINYBVH_SSE
 	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
 	{
 		c1 = nodes[r].leftFirst, c2 = c1 + 1;
-		const int mask = BoxPair( nodes + c1, q, tmax, d1, d2 );  // bit 0: child 1, bit 2: child 2
+		const int mask = BoxPair<OCT>( nodes + c1, q, tmax, d1, d2 );  // bit 0: child 1, bit 2: child 2
 		d1 = ( mask & 1 ) ? d1 : kMiss, d2 = ( mask & 4 ) ? d2 : kMiss;
 	}
 #endif
 };
+typedef BVHTreeT<kAnyOctant> BVHTree;
 
 template <bool ANY_HIT, class PrimTest>
 inline int32_t TraverseBVH( const BVH& bvh, const RayQuery& q, float& tmax, PrimTest&& test, bool& found )
@@ -5003,16 +5160,52 @@ template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool 
 
 } // namespace detail
 
+namespace detail {
+// BVH_Verbose for TraverseTree: a Ref is a node index; children at left and right.
+struct VerboseTree
+{
+	const BVH_Verbose::BVHNode* nodes;
+	const uint32_t* primIdx;
+	typedef uint32_t Ref;
+	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != kMiss; }
+	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = nodes[r].firstTri, count = nodes[r].triCount; return count > 0; }
+	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	{
+		c1 = nodes[r].left, c2 = nodes[r].right;
+		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
+	}
+};
+} // namespace detail
+
+// The member bvh answers for the primitive count and the custom-geometry callbacks (ConvertFrom
+// copied them); the nodes and references are this tree's.
+int32_t BVH_Verbose::Intersect( Ray& ray ) const
+{
+	return detail::ClosestHit( bvh, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::VerboseTree{ bvhNode, primIdx }, ray );
+}
+
+bool BVH_Verbose::IsOccluded( const Ray& ray ) const
+{
+	return detail::AnyHit( bvh, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::VerboseTree{ bvhNode, primIdx }, ray );
+}
+
 int32_t BVH::Intersect( Ray& ray ) const
 {
 	if (instList && isTLAS()) return detail::TLASIntersect( *this, ray );  // [tlas]
-	return detail::ClosestHit( *this, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::BVHTree{ { bvhNode, primIdx } }, ray );
+	const detail::IndexedFetch fetch{ { verts, vertIdx }, primIdx };
+	return detail::WithOctant( ray.rD, [&]( auto oct ) {
+		return detail::ClosestHit( *this, fetch, detail::BVHTreeT<oct.value>{ { bvhNode, primIdx } }, ray );
+	} );
 }
 
 bool BVH::IsOccluded( const Ray& ray ) const
 {
 	if (instList && isTLAS()) return detail::TLASIsOccluded( *this, ray );  // [tlas]
-	return detail::AnyHit( *this, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::BVHTree{ { bvhNode, primIdx } }, ray );
+	const detail::IndexedFetch fetch{ { verts, vertIdx }, primIdx };
+	return detail::WithOctant( ray.rD, [&]( auto oct ) {
+		return detail::AnyHit( *this, fetch, detail::BVHTreeT<oct.value>{ { bvhNode, primIdx } }, ray );
+	} );
 }
 
 // ==== [trav.packet] ================================================================================
@@ -5391,7 +5584,7 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 namespace detail {
 
 // A Ref is a node index or a leaf's primitive range (count > 0); the root box is the source's.
-struct SoATree
+template <uint32_t OCT> struct SoATreeT  // for rays of octant OCT (see WithOctant)
 {
 	const BVH_SoA::BVHNode* nodes;
 	const uint32_t* primIdx;
@@ -5407,7 +5600,7 @@ struct SoATree
 		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
 #if TINYBVH_SSE
 		const __m128 axis[3] = { _mm_load_ps( n.xxxx ), _mm_load_ps( n.yyyy ), _mm_load_ps( n.zzzz ) };
-		const int mask = BoxPairAxes( axis, q, tmax, d1, d2 );
+		const int mask = BoxPairAxes<OCT>( axis, q, tmax, d1, d2 );
 		d1 = ( mask & 1 ) ? d1 : kMiss, d2 = ( mask & 4 ) ? d2 : kMiss;
 #else
 		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
@@ -5422,16 +5615,21 @@ struct SoATree
 int32_t BVH_SoA::Intersect( Ray& ray ) const
 {
 	if (usedNodes == 0) return 0;
-	const detail::SoATree tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
-	if (tris) return detail::ClosestHit( bvh, detail::RefOrderFetch{ tris }, tree, ray );
+	if (tris) return detail::WithOctant( ray.rD, [&]( auto oct ) {
+		return detail::ClosestHit( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
+	} );
+	// Custom geometry (no triangle copy): one instantiation, signs read at run time.
+	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
 	return detail::ClosestHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
 }
 
 bool BVH_SoA::IsOccluded( const Ray& ray ) const
 {
 	if (usedNodes == 0) return false;
-	const detail::SoATree tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
-	if (tris) return detail::AnyHit( bvh, detail::RefOrderFetch{ tris }, tree, ray );
+	if (tris) return detail::WithOctant( ray.rD, [&]( auto oct ) {
+		return detail::AnyHit( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
+	} );
+	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
 	return detail::AnyHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
 }
 
@@ -5930,11 +6128,11 @@ TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>
 	return IntersectLanes<WideOps<4>>( b, []( const float* row ) { return WideOps<4>::Load( row ); }, o4, d4, tmax, t, u, v );
 }
 
-// Leaves of more than one block: BVH8_CPU with AVX tests them two blocks at a time (with leafPrims
-// 8: 4-8% faster on bunny and samurai_monastry than block by block). Pair( b ) is false where it
-// cannot.
+// Leaves of more than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with
+// leafPrims 8, bench_wide on bunny and samurai_monastry: BVH8_CPU 4-8% faster than block by block,
+// BVH4_CPU 1-8%). Pair( b ) is false where it cannot.
 #if TINYBVH_SSE && defined( __AVX__ )
-template <int W> inline bool Pair( const WideLeafBlock& b ) { return W == 8 && ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ); }
+template <int W> inline bool Pair( const WideLeafBlock& b ) { return ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ) != 0; }
 inline uint32_t IntersectBlockPair( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
 	float* t, float* u, float* v )
 {
@@ -6014,6 +6212,20 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 			continue;
 		}
 		mask |= ( 1u << c0 ) | ( 1u << c1 );
+		// Any hit ends the query, so 3+ children are pushed unsorted: shadow rays 2-10% faster on BVH8_CPU
+		// (bench_wide, bunny and samurai_monastry). (Also unsorted for two: no gain.)
+		if (ANY_HIT)
+		{
+			do
+			{
+				const uint32_t i = LowestBit( mask );
+				mask &= mask - 1;
+				stack[sp++] = { n.child[i], dist[i] };
+				fetch( n.child[i] );
+			} while (mask);
+			node = stack[--sp].node;
+			continue;
+		}
 		const uint32_t base = sp;  // more: sort them onto the stack, farthest deepest, take the nearest
 		do
 		{
@@ -6088,7 +6300,8 @@ template class detail::WideCPU<4>;
 template class detail::WideCPU<8>;
 
 // ==== [trav.gpu] ===================================================================================
-// The traversals of the three GPU layouts, written once in the common subset of C++ and OpenCL C:
+// The traversals of the three GPU layouts and of TLAS_GPU (the BVH_GPU walk over instances, each
+// tracing its BLAS in any of the three), written once in the common subset of C++ and OpenCL C:
 // kernels/tinybvh_cl.h prepends the "[gpu.shared.trav]" block to the kernels, and the CPU
 // Intersect / IsOccluded below call the very same functions, so the CPU reference cannot drift from
 // the kernels. Closest hit and any hit are one body each (anyHit is a constant after inlining).
@@ -6201,41 +6414,52 @@ static inline float tinybvh_gpu_plane( const float p, const uint32_t word, const
 	return p + (float)( ( word >> ( 8 * slot ) ) & 255 ) * scale;
 }
 
-/// BVH_GPU (Aila and Laine 2009): ordered, with a stack of (node, entry distance). hit->t is the
-/// query distance on entry; a hit sets hit->prim. Returns the number of nodes visited.
+/// The walk over a tree of BVH_GPU nodes (Aila and Laine 2009; a BLAS or the TLAS of TLAS_GPU): the
+/// stack of (node, entry distance), the node being visited, and of its two children the entry
+/// distances d (INFINITY: missed or beyond tmax), refs c and leaf counts cnt (0: interior).
+typedef struct GPUWalk2
+{
+	uint32_t stackNode[GPU_STACK_BVH2];
+	float stackDist[GPU_STACK_BVH2], d[2];
+	uint32_t sp, node, c[2], cnt[2];
+} GPUWalk2;
+
+/// Visits w->node: tests its two child boxes.
+static inline void tinybvh_gpu_visit2( TINYBVH_GPU_GLOBAL const GPUNode2* nodes, const GPUQuery* q, const float tmax, GPUWalk2* w )
+{
+	TINYBVH_GPU_GLOBAL const GPUNode2* n = nodes + w->node;
+	w->d[0] = tinybvh_gpu_box( n->lminx, n->lminy, n->lminz, n->lmaxx, n->lmaxy, n->lmaxz, q, tmax );
+	w->d[1] = tinybvh_gpu_box( n->rminx, n->rminy, n->rminz, n->rmaxx, n->rmaxy, n->rmaxz, q, tmax );
+	w->c[0] = n->left, w->c[1] = n->right, w->cnt[0] = n->leftCount, w->cnt[1] = n->rightCount;
+}
+
+/// After the leaf children of the visited node were handled: descends into the nearer interior child
+/// that still starts before tmax and pushes the other, or pops. 0 when the walk is done.
+static inline int tinybvh_gpu_next2( GPUWalk2* w, const float tmax )
+{
+	float d1 = w->cnt[0] == 0 && w->d[0] < tmax ? w->d[0] : INFINITY, d2 = w->cnt[1] == 0 && w->d[1] < tmax ? w->d[1] : INFINITY;
+	uint32_t c1 = w->c[0], c2 = w->c[1];
+	if (d2 < d1) { const float t = d1; d1 = d2, d2 = t; const uint32_t k = c1; c1 = c2, c2 = k; }
+	if (d1 == INFINITY) return tinybvh_gpu_pop( w->stackNode, w->stackDist, &w->sp, &w->node, tmax );
+	w->node = c1;
+	if (d2 != INFINITY) w->stackNode[w->sp] = c2, w->stackDist[w->sp] = d2, w->sp++;
+	return 1;
+}
+
+/// BVH_GPU: ordered, with a stack of (node, entry distance). hit->t is the query distance on entry;
+/// a hit sets hit->prim. Returns the number of nodes visited.
 static inline uint32_t tinybvh_gpu_trace_bvh2( TINYBVH_GPU_GLOBAL const GPUNode2* nodes, TINYBVH_GPU_GLOBAL const GPUTriangle* tris,
 	const GPUQuery* q, const int anyHit, GPUHit* hit )
 {
-	uint32_t stackNode[GPU_STACK_BVH2];
-	float stackDist[GPU_STACK_BVH2];
-	uint32_t sp = 0, node = 0, steps = 0;
-	while (1)
+	GPUWalk2 w;
+	uint32_t steps = 0;
+	w.sp = 0, w.node = 0;
+	do
 	{
-		steps++;
-		TINYBVH_GPU_GLOBAL const GPUNode2* n = nodes + node;
-		float d1 = tinybvh_gpu_box( n->lminx, n->lminy, n->lminz, n->lmaxx, n->lmaxy, n->lmaxz, q, hit->t );
-		float d2 = tinybvh_gpu_box( n->rminx, n->rminy, n->rminz, n->rmaxx, n->rmaxy, n->rmaxz, q, hit->t );
-		uint32_t c1 = n->left, c2 = n->right;
-		// leaf children: intersected right away
-		if (n->leftCount > 0)
-		{
-			if (d1 < hit->t && tinybvh_gpu_leaf( tris + c1, n->leftCount, q, anyHit, hit ) && anyHit) return steps;
-			d1 = INFINITY;
-		}
-		if (n->rightCount > 0)
-		{
-			if (d2 < hit->t && tinybvh_gpu_leaf( tris + c2, n->rightCount, q, anyHit, hit ) && anyHit) return steps;
-			d2 = INFINITY;
-		}
-		if (!( d1 < hit->t )) d1 = INFINITY;
-		if (!( d2 < hit->t )) d2 = INFINITY;
-		if (d2 < d1) { const float d = d1; d1 = d2, d2 = d; const uint32_t c = c1; c1 = c2, c2 = c; }
-		// pop
-		if (d1 == INFINITY) { if (!tinybvh_gpu_pop( stackNode, stackDist, &sp, &node, hit->t )) break; continue; }
-		// descend into the nearer child, push the other
-		node = c1;
-		if (d2 != INFINITY) stackNode[sp] = c2, stackDist[sp] = d2, sp++;
-	}
+		steps++, tinybvh_gpu_visit2( nodes, q, hit->t, &w );
+		for (uint32_t k = 0; k < 2; k++)  // leaf children: intersected right away
+			if (w.cnt[k] > 0 && w.d[k] < hit->t && tinybvh_gpu_leaf( tris + w.c[k], w.cnt[k], q, anyHit, hit ) && anyHit) return steps;
+	} while (tinybvh_gpu_next2( &w, hit->t ));
 	return steps;
 }
 
@@ -6325,6 +6549,53 @@ static inline uint32_t tinybvh_gpu_trace_cwbvh( TINYBVH_GPU_GLOBAL const GPUNode
 			sp--, nodeBase = stackBase[sp], nodeBits = stackBits[sp];
 		}
 	}
+	return steps;
+}
+
+/// One instance of a TLAS_GPU: the world ray (o, d) moved into object space by invTransform, the
+/// direction not renormalised (so t stays the world t), traced through the instance's BLAS in its
+/// layout. A closer hit (anyHit: any hit) sets *inst to the instance index. Returns nodes visited.
+static inline uint32_t tinybvh_gpu_instance( TINYBVH_GPU_GLOBAL const GPUInstance* in, TINYBVH_GPU_GLOBAL const GPUBLAS* blases,
+	TINYBVH_GPU_GLOBAL const float* data, const float* o, const float* d, const uint32_t mask, const int anyHit, GPUHit* hit, uint32_t* inst )
+{
+	if (( in->mask & mask ) == 0) return 0;
+	TINYBVH_GPU_GLOBAL const float* m = in->invTransform;
+	GPUQuery q;
+	if (!tinybvh_gpu_setup( m[0] * o[0] + m[1] * o[1] + m[2] * o[2] + m[3], m[4] * o[0] + m[5] * o[1] + m[6] * o[2] + m[7],
+		m[8] * o[0] + m[9] * o[1] + m[10] * o[2] + m[11], m[0] * d[0] + m[1] * d[1] + m[2] * d[2], m[4] * d[0] + m[5] * d[1] + m[6] * d[2],
+		m[8] * d[0] + m[9] * d[1] + m[10] * d[2], &q )) return 0;
+	const GPUBLAS b = blases[in->blas];
+	TINYBVH_GPU_GLOBAL const float* nodes = data + 4 * (size_t)b.nodeBlock;
+	TINYBVH_GPU_GLOBAL const GPUTriangle* tris = (TINYBVH_GPU_GLOBAL const GPUTriangle*)( data + 4 * (size_t)b.triBlock );
+	const float before = hit->t;
+	uint32_t steps;
+	if (b.layout == GPU_BLAS_BVH4) steps = tinybvh_gpu_trace_bvh4( nodes, &q, anyHit, hit );
+	else if (b.layout == GPU_BLAS_CWBVH) steps = tinybvh_gpu_trace_cwbvh( (TINYBVH_GPU_GLOBAL const GPUNodeCW*)nodes, tris, &q, anyHit, hit );
+	else steps = tinybvh_gpu_trace_bvh2( (TINYBVH_GPU_GLOBAL const GPUNode2*)nodes, tris, &q, anyHit, hit );
+	if (hit->t < before) *inst = in->inst;
+	return steps;
+}
+
+/// TLAS_GPU: the BVH_GPU loop over the TLAS, whose leaves are runs of instances. q: the world ray
+/// (o, d) set up; hit->t the query distance on entry; *inst 0xFFFFFFFF on entry, the hit's instance
+/// after. Returns the TLAS and BLAS nodes visited.
+static inline uint32_t tinybvh_gpu_trace_tlas( TINYBVH_GPU_GLOBAL const GPUNode2* nodes, TINYBVH_GPU_GLOBAL const GPUInstance* instances,
+	TINYBVH_GPU_GLOBAL const GPUBLAS* blases, TINYBVH_GPU_GLOBAL const float* data, const float* o, const float* d, const uint32_t mask,
+	const GPUQuery* q, const int anyHit, GPUHit* hit, uint32_t* inst )
+{
+	GPUWalk2 w;
+	uint32_t steps = 0;
+	w.sp = 0, w.node = 0;
+	do
+	{
+		steps++, tinybvh_gpu_visit2( nodes, q, hit->t, &w );
+		for (uint32_t k = 0; k < 2; k++)  // leaf children: their instances right away
+			for (uint32_t i = 0; w.cnt[k] > 0 && w.d[k] < hit->t && i < w.cnt[k]; i++)
+			{
+				steps += tinybvh_gpu_instance( instances + w.c[k] + i, blases, data, o, d, mask, anyHit, hit, inst );
+				if (anyHit && *inst != 0xffffffffu) return steps;
+			}
+	} while (tinybvh_gpu_next2( &w, hit->t ));
 	return steps;
 }
 // [gpu.shared.trav] end
@@ -6518,13 +6789,17 @@ template <bool ANY_HIT, class TLAS, class Tree, class RayT> inline int32_t Trave
 int32_t TLASIntersect( const BVH& tlas, Ray& ray )
 {
 	bool found;
-	return TraverseTLAS<false>( tlas, BVHTree{ { tlas.bvhNode, tlas.primIdx } }, ray, &ray.hit, found );
+	return WithOctant( ray.rD, [&]( auto oct ) {
+		return TraverseTLAS<false>( tlas, BVHTreeT<oct.value>{ { tlas.bvhNode, tlas.primIdx } }, ray, &ray.hit, found );
+	} );
 }
 
 bool TLASIsOccluded( const BVH& tlas, const Ray& ray )
 {
 	bool found;
-	TraverseTLAS<true>( tlas, BVHTree{ { tlas.bvhNode, tlas.primIdx } }, ray, (Intersection*)nullptr, found );
+	WithOctant( ray.rD, [&]( auto oct ) {
+		TraverseTLAS<true>( tlas, BVHTreeT<oct.value>{ { tlas.bvhNode, tlas.primIdx } }, ray, (Intersection*)nullptr, found );
+	} );
 	return found;
 }
 
@@ -6693,6 +6968,170 @@ bool BVH::IntersectSphere( const bvhvec3& pos, const float r ) const
 		if (sp == 0) return false;
 		n = stack[--sp];
 	}
+}
+
+// ==== [tlas.gpu] ===================================================================================
+// TLAS_GPU: the BLASes packed into one buffer of 16-byte blocks (each layout's own buffers, copied
+// as they are), the CPU TLAS packed into GPUNode2 nodes over GPUInstances in leaf order
+// (PackGPUNode2 of [convert.gpu]), and the CPU reference traversal: tinybvh_gpu_trace_tlas of
+// [trav.gpu], the kernels' own code.
+
+namespace detail {
+
+// Where a BLAS in a GPU layout keeps its buffers (in 16-byte blocks) and the BVH it came from. An
+// empty BLAS (also one whose conversion failed: it has idxCount 0) becomes one empty BVH_GPU node,
+// which every ray misses. False for other layouts and for a non-empty one without its buffers.
+struct GPUBLASParts
+{
+	const void* nodes; size_t nodeBlocks;
+	const void* tris; size_t triBlocks;
+	uint32_t layout;
+	const BVH* source;
+};
+inline bool GPUBLASPartsOf( const BVHBase* b, GPUBLASParts& p )
+{
+	static const GPUNode2 emptyNode = { 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0, 1e30f, 1e30f, 1e30f, 0, -1e30f, -1e30f, -1e30f, 0 };
+	if (!b) return false;
+	bool ok = false;
+	switch (b->layout)
+	{
+	case BVHBase::LAYOUT_BVH_GPU:
+	{
+		const BVH_GPU& g = *static_cast<const BVH_GPU*>( b );
+		p = { g.bvhNode, (size_t)g.usedNodes * 4, g.tris, (size_t)g.idxCount * 3, GPU_BLAS_BVH2, &g.bvh }, ok = g.bvhNode && g.tris;
+		break;
+	}
+	case BVHBase::LAYOUT_BVH4_GPU:
+	{
+		const BVH4_GPU& g = *static_cast<const BVH4_GPU*>( b );
+		p = { g.bvh4Data, (size_t)g.blocks, nullptr, 0, GPU_BLAS_BVH4, &g.bvh }, ok = g.bvh4Data != nullptr;
+		break;
+	}
+	case BVHBase::LAYOUT_CWBVH:
+	{
+		const BVH8_CWBVH& g = *static_cast<const BVH8_CWBVH*>( b );
+		p = { g.bvh8Node, (size_t)g.usedNodes * 5, g.bvh8Tris, (size_t)g.usedTris * 3, GPU_BLAS_CWBVH, &g.bvh }, ok = g.bvh8Node && g.bvh8Tris;
+		break;
+	}
+	default: return false;
+	}
+	if (b->idxCount == 0) p.nodes = &emptyNode, p.nodeBlocks = 4, p.tris = nullptr, p.triBlocks = 0, p.layout = GPU_BLAS_BVH2, ok = true;
+	return ok;
+}
+
+} // namespace detail
+
+void TLAS_GPU::ReleaseTLAS()
+{
+	Free( tlasNode ), Free( instances );
+	tlasNode = nullptr, instances = nullptr, usedNodes = instCount = idxCount = 0;
+}
+void TLAS_GPU::ReleaseBLASes()
+{
+	Free( blas ), Free( blasData );
+	blas = nullptr, blasData = nullptr, blasCount = blasBlocks = 0;
+}
+TLAS_GPU::~TLAS_GPU() { ReleaseTLAS(), ReleaseBLASes(), Free( cpuBlases ); }
+
+bool TLAS_GPU::SetBLASes( const BVHBase* const* blases, uint32_t count )
+{
+	lastError[0] = 0;
+	ReleaseBLASes();
+	if (!blases && count) { Fail( "TLAS_GPU::SetBLASes: null BLAS list" ); return false; }
+	detail::GPUBLASParts p = {};
+	size_t total = 0;
+	for (uint32_t i = 0; i < count; i++)
+	{
+		if (!detail::GPUBLASPartsOf( blases[i], p ))
+		{
+			char msg[160];
+			snprintf( msg, sizeof( msg ), "TLAS_GPU::SetBLASes: BLAS %u is not a converted BVH_GPU, BVH4_GPU or BVH8_CWBVH", i );
+			Fail( msg );
+			return false;
+		}
+		total += p.nodeBlocks + p.triBlocks;
+	}
+	if (total > 0xffffffffu) { Fail( "TLAS_GPU::SetBLASes: more than 2^32 blocks of BLAS data" ); return false; }
+	blas = (GPUBLAS*)Allocate( (size_t)( count ? count : 1 ) * sizeof( GPUBLAS ) );
+	blasData = (bvhvec4*)Allocate( ( total ? total : 1 ) * sizeof( bvhvec4 ) );
+	if (!blas || !blasData) { ReleaseBLASes(); return false; }
+	uint32_t at = 0;
+	for (uint32_t i = 0; i < count; i++)
+	{
+		detail::GPUBLASPartsOf( blases[i], p );
+		blas[i] = GPUBLAS{ p.layout, at, at + (uint32_t)p.nodeBlocks, 0 };
+		if (p.nodeBlocks) memcpy( (void*)( blasData + at ), p.nodes, p.nodeBlocks * 16 );
+		if (p.triBlocks) memcpy( (void*)( blasData + at + p.nodeBlocks ), p.tris, p.triBlocks * 16 );
+		at += (uint32_t)( p.nodeBlocks + p.triBlocks );
+	}
+	blasCount = count, blasBlocks = (uint32_t)total;
+	return true;
+}
+
+bool TLAS_GPU::ConvertFrom( const BVH& source )
+{
+	lastError[0] = 0;
+	ReleaseTLAS();
+	triCount = source.triCount, aabbMin = source.aabbMin, aabbMax = source.aabbMax;
+	if (!source.instList || ( source.idxCount > 0 && ( !source.bvhNode || !source.primIdx ) ))
+	{
+		Fail( "TLAS_GPU::ConvertFrom: the source is not a TLAS (made by BVH::Build( instances, ... ))" );
+		return false;
+	}
+	tlasNode = (GPUNode2*)Allocate( (size_t)detail::GPUNode2Slots( source ) * sizeof( GPUNode2 ) );
+	instances = (GPUInstance*)Allocate( (size_t)( source.idxCount ? source.idxCount : 1 ) * sizeof( GPUInstance ) );
+	if (!tlasNode || !instances) { ReleaseTLAS(); return false; }
+	uint32_t cursor = 0;
+	const char* bad = nullptr;
+	const char* why = detail::PackGPUNode2( source, tlasNode, usedNodes, [&]( const BVH::BVHNode& leaf ) {
+		for (uint32_t i = 0; i < leaf.triCount; i++)
+		{
+			const uint32_t idx = source.primIdx[leaf.leftFirst + i];
+			const BLASInstance& b = source.instList[idx];
+			if (b.blasIdx >= blasCount) bad = "TLAS_GPU::ConvertFrom: an instance's blasIdx is outside the list given to SetBLASes";
+			GPUInstance& g = instances[cursor + i];
+			memcpy( g.transform, b.transform.cell, sizeof( g.transform ) ), memcpy( g.invTransform, b.invTransform.cell, sizeof( g.invTransform ) );
+			g.blas = b.blasIdx, g.mask = b.mask, g.inst = idx, g.pad = 0;
+		}
+		cursor += leaf.triCount;
+		return cursor - leaf.triCount;
+	} );
+	if (!why) why = bad;
+	if (why) { Fail( why ); ReleaseTLAS(); return false; }
+	instCount = idxCount = cursor;
+	return true;
+}
+
+bool TLAS_GPU::Build( BLASInstance* instList, uint32_t count, BVHBase** blases, uint32_t blasListCount )
+{
+	ReleaseTLAS();
+	if (!SetBLASes( blases, blasListCount )) return false;
+	Free( cpuBlases );
+	cpuBlases = (BVHBase**)Allocate( (size_t)( blasListCount ? blasListCount : 1 ) * sizeof( BVHBase* ) );
+	if (!cpuBlases) return false;
+	detail::GPUBLASParts p = {};
+	for (uint32_t i = 0; i < blasListCount; i++) detail::GPUBLASPartsOf( blases[i], p ), cpuBlases[i] = const_cast<BVH*>( p.source );
+	tlas.Build( instList, count, cpuBlases, blasListCount );
+	const bool ok = ConvertFrom( tlas );
+	if (ok && tlas.LastError()[0]) Fail( tlas.LastError() );  // instances left out: the rest still works, as for BVH
+	return ok;
+}
+
+int32_t TLAS_GPU::Intersect( Ray& ray ) const
+{
+	uint32_t inst = 0xffffffffu;
+	const float o[3] = { ray.O.x, ray.O.y, ray.O.z }, d[3] = { ray.D.x, ray.D.y, ray.D.z };
+	const int32_t steps = detail::GPUClosest( ray, tlasNode && instCount && blasData, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) {
+		return detail::tinybvh_gpu_trace_tlas( tlasNode, instances, blas, &blasData->x, o, d, ray.mask, q, any, h, &inst ); } );
+	if (inst != 0xffffffffu) detail::SetInstance( ray.hit, inst );
+	return steps;
+}
+bool TLAS_GPU::IsOccluded( const Ray& ray ) const
+{
+	uint32_t inst = 0xffffffffu;
+	const float o[3] = { ray.O.x, ray.O.y, ray.O.z }, d[3] = { ray.D.x, ray.D.y, ray.D.z };
+	return detail::GPUAnyHit( ray, tlasNode && instCount && blasData, [&]( const detail::GPUQuery* q, int any, GPUHit* h ) {
+		return detail::tinybvh_gpu_trace_tlas( tlasNode, instances, blas, &blasData->x, o, d, ray.mask, q, any, h, &inst ); } );
 }
 
 // ==== [stats] ======================================================================================

@@ -24,6 +24,12 @@ if(embree_FOUND AND TARGET embree)
   # The same on a small voxel world, meshed by the bench (two triangles per exposed voxel face).
   add_test(NAME bench_quick_voxels COMMAND tinybvh_bench --quick --scene voxel:rock)
   set_tests_properties(bench_quick bench_quick_voxels PROPERTIES LABELS "bench" TIMEOUT 60)
+  # ---- tinybvh_bench_tlas: TLAS build, TLAS vs baked BVH, TLAS vs Embree instancing -------------------
+  add_executable(tinybvh_bench_tlas bench_tlas.cpp)
+  target_link_libraries(tinybvh_bench_tlas PRIVATE tinybvh::tinybvh tbx_common tinybvh_isa tinybvh_shared embree Threads::Threads)
+  target_compile_options(tinybvh_bench_tlas PRIVATE "$<IF:$<CXX_COMPILER_ID:MSVC>,/W4,-Wall;-Wextra>")
+  add_test(NAME bench_tlas_quick COMMAND tinybvh_bench_tlas --quick)
+  set_tests_properties(bench_tlas_quick PROPERTIES LABELS "bench" TIMEOUT 120)
   message(STATUS "tinybvh: Embree ${embree_VERSION} found, building tinybvh_bench")
 else()
   message(STATUS "tinybvh: Embree 3 not found (find_package(embree 3 CONFIG)), skipping tinybvh_bench")

@@ -47,6 +47,13 @@ add_test(NAME example_custom COMMAND custom --width 160 --height 120 --out ${CMA
 add_test(NAME example_collide COMMAND collide --steps 100 --width 200 --height 100 --out ${CMAKE_CURRENT_BINARY_DIR}/collide_test.png)
 add_test(NAME example_anim_double COMMAND anim_double --frames 2 --width 160 --height 100 --out ${CMAKE_CURRENT_BINARY_DIR}/anim_double_test)
 set_tests_properties(example_anim example_custom example_collide example_anim_double PROPERTIES LABELS "examples" TIMEOUT 300)
+# A bad command line: the reason and the usage, exit code 2 (expect_failure.cmake checks both).
+foreach(_ex anim anim_double custom collide)
+  add_test(NAME example_${_ex}_bad_option
+           COMMAND ${CMAKE_COMMAND} "-DEXPECT_REGEX=unknown option --no-such-option.*usage: ${_ex}"
+                   -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake -- $<TARGET_FILE:${_ex}> --no-such-option)
+  set_tests_properties(example_${_ex}_bad_option PROPERTIES LABELS "examples" TIMEOUT 60)
+endforeach()
 
 # voxel: the voxel renderer of the voxel series (parts 1-6), headless and in a window; see voxel/.
 add_subdirectory(voxel)
@@ -67,4 +74,25 @@ if(TINYBVH_HAVE_OPENCL)
                    ${CMAKE_COMMAND} "-DEXPECT_REGEX=skipped: no OpenCL device"
                    -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake -- $<TARGET_FILE:gpu_minimal>)
   set_tests_properties(example_gpu_minimal_no_device PROPERTIES LABELS "examples;kernels" TIMEOUT 60)
+
+  # gpu_pt: wavefront path tracer (generate / extend / shade / connect / finalize) over a TLAS_GPU of
+  # samurai_monastry instances; the test renders 64 x 48 at 1 spp and checks the PNG.
+  add_executable(gpu_pt gpu_pt/gpu_pt.cpp)
+  target_link_libraries(gpu_pt PRIVATE tinybvh_cl tbx_common)
+  target_compile_definitions(gpu_pt PRIVATE "GPU_PT_KERNEL_FILE=\"${CMAKE_CURRENT_SOURCE_DIR}/gpu_pt/gpu_pt.cl\"")
+  target_compile_options(gpu_pt PRIVATE ${_tbx_example_warnings})
+  add_test(NAME example_gpu_pt
+           COMMAND ${CMAKE_COMMAND} -DGPU_PT=$<TARGET_FILE:gpu_pt> -DPNG=${CMAKE_CURRENT_BINARY_DIR}/gpu_pt_test.png
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/gpu_pt/expect_png.cmake)
+  set_tests_properties(example_gpu_pt PROPERTIES LABELS "examples;kernels" SKIP_REGULAR_EXPRESSION "skipped: no OpenCL device" TIMEOUT 300)
+  add_test(NAME example_gpu_pt_missing_scene
+           COMMAND ${CMAKE_COMMAND} "-DEXPECT_REGEX=no_such_scene\\.obj: cannot open file"
+                   -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake --
+                   $<TARGET_FILE:gpu_pt> ${CMAKE_CURRENT_BINARY_DIR}/no_such_scene.obj --width 8 --height 8)
+  add_test(NAME example_gpu_pt_no_device
+           COMMAND ${CMAKE_COMMAND} -E env OCL_ICD_VENDORS=${CMAKE_CURRENT_BINARY_DIR}/no_opencl_vendors
+                   ${CMAKE_COMMAND} "-DEXPECT_REGEX=skipped: no OpenCL device"
+                   -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake -- $<TARGET_FILE:gpu_pt> --width 8 --height 8
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/never_written.png)
+  set_tests_properties(example_gpu_pt_missing_scene example_gpu_pt_no_device PROPERTIES LABELS "examples;kernels" TIMEOUT 120)
 endif()

@@ -11,6 +11,12 @@
 //   tinybvh_cl::Scene scene;                                     // one uploaded layout
 //   scene.Upload( dev, cwbvh );                                  // BVH_GPU, BVH4_GPU or BVH8_CWBVH
 //   scene.Trace( dev, prog, rays, count, hits, &ms );            // or Occluded( ..., flags, &ms )
+//   tlasScene.Upload( dev, tlasGpu );                            // TLAS_GPU: its four buffers
+//   tlasScene.Trace( dev, prog, rays, count, instHits );         // GPUInstHit: hit + instance
+//
+// An application's own kernels (e.g. a path tracer's shading) can be built into the same program:
+// prog.Build( dev, "", "my_kernels.cl" ) appends that file, which may call the shared traversal
+// functions (tinybvh_gpu_trace_tlas, ...); prog.Kernel( "name" ) creates its kernels.
 //
 // Where the sources are found: the kernels folder is $TINYBVH_KERNELS if set, else the compile
 // definition TINYBVH_KERNELS_DIR (our CMake sets it to the absolute path of kernels/), else
@@ -171,11 +177,13 @@ struct Device
 	}
 };
 
-/// The kernel program: the six kernels trace_/occluded_ bvh_gpu, bvh4_gpu, cwbvh.
+/// The kernel program: the eight kernels trace_/occluded_ bvh_gpu, bvh4_gpu, cwbvh, tlas (and the
+/// kernels of an extra source file, e.g. an application's own, found with Kernel( name )).
 struct Program
 {
+	static const int kinds = 4;
 	cl_program program = nullptr;
-	cl_kernel trace[3] = {}, occluded[3] = {};  // by Scene::Kind
+	cl_kernel trace[kinds] = {}, occluded[kinds] = {};  // by Scene::Kind
 	std::string log;                           // build log, or why the sources could not be read
 	double buildSeconds = 0;
 
@@ -198,8 +206,9 @@ struct Program
 		return true;
 	}
 
-	/// The full program source, each part after a #line directive naming its file.
-	static bool Source( std::string& source, std::string& why )
+	/// The full program source, each part after a #line directive naming its file; extraFile (a
+	/// path), when given, comes last: kernels of its own that call the shared traversal code.
+	static bool Source( std::string& source, std::string& why, const std::string& extraFile = "" )
 	{
 		const std::string dir = KernelDir(), header = HeaderFile();
 		std::string prelude, kernels, text, types, trav;
@@ -218,17 +227,23 @@ struct Program
 		auto line = []( int n, const std::string& file ) { return "#line " + std::to_string( n ) + " \"" + file + "\"\n"; };
 		source = line( 1, dir + "/tinybvh_prelude.cl" ) + prelude + "\n" + line( typesLine, header ) + types + "\n" +
 			line( travLine, header ) + trav + "\n" + line( 1, dir + "/tinybvh_kernels.cl" ) + kernels;
+		if (!extraFile.empty())
+		{
+			std::string extra;
+			if (!ReadFile( extraFile, extra )) { why = "cannot read " + extraFile; return false; }
+			source += "\n" + line( 1, extraFile ) + extra;
+		}
 		return true;
 	}
 
 	/// Builds the program for dev (OpenCL C 1.2). False with the build log in log. With
 	/// $TINYBVH_CL_CACHE set to a folder, the compiled binary is kept there, keyed by a hash of the
 	/// source, the options, the device and its driver: later processes load it instead of compiling.
-	bool Build( const Device& dev, const char* extraOptions = "" )
+	bool Build( const Device& dev, const char* extraOptions = "", const std::string& extraFile = "" )
 	{
 		Release();
 		std::string source;
-		if (!Source( source, log )) return false;
+		if (!Source( source, log, extraFile )) return false;
 		const std::string options = std::string( "-cl-std=CL1.2 " ) + extraOptions;
 		const double t0 = Now();
 		const std::string cached = CacheFile( dev, source, options );
@@ -260,8 +275,8 @@ struct Program
 		if (n) clGetProgramBuildInfo( program, dev.device, CL_PROGRAM_BUILD_LOG, n, &log[0], nullptr );
 		while (!log.empty() && ( log.back() == 0 || log.back() == '\n' )) log.pop_back();
 		if (e != CL_SUCCESS) { log = Describe( "clBuildProgram", e ) + "\n" + log; Release(); return false; }
-		const char* names[3] = { "bvh_gpu", "bvh4_gpu", "cwbvh" };
-		for (int k = 0; k < 3; k++)
+		const char* names[kinds] = { "bvh_gpu", "bvh4_gpu", "cwbvh", "tlas" };
+		for (int k = 0; k < kinds; k++)
 		{
 			trace[k] = clCreateKernel( program, ( std::string( "trace_" ) + names[k] ).c_str(), &e );
 			if (e == CL_SUCCESS) occluded[k] = clCreateKernel( program, ( std::string( "occluded_" ) + names[k] ).c_str(), &e );
@@ -302,9 +317,17 @@ struct Program
 		if (std::fclose( f ) == 0 && ok) std::rename( tmp.c_str(), file.c_str() );
 		else std::remove( tmp.c_str() );
 	}
+	/// A kernel of the program by name (the caller releases it); nullptr, with log, if there is none.
+	cl_kernel Kernel( const char* name )
+	{
+		cl_int e;
+		cl_kernel k = program ? clCreateKernel( program, name, &e ) : nullptr;
+		if (!k) log = std::string( "no kernel " ) + name + " in the program";
+		return k;
+	}
 	void Release()
 	{
-		for (int k = 0; k < 3; k++)
+		for (int k = 0; k < kinds; k++)
 		{
 			if (trace[k]) clReleaseKernel( trace[k] );
 			if (occluded[k]) clReleaseKernel( occluded[k] );
@@ -358,14 +381,18 @@ inline double Program::Now()
 	return std::chrono::duration<double>( std::chrono::steady_clock::now().time_since_epoch() ).count();
 }
 
-/// One GPU layout on the device, ready to trace.
+/// One GPU layout on the device, ready to trace: a BLAS layout or a TLAS_GPU.
 struct Scene
 {
-	enum Kind { BVH_GPU = 0, BVH4_GPU = 1, CWBVH = 2 };
+	enum Kind { BVH_GPU = 0, BVH4_GPU = 1, CWBVH = 2, TLAS = 3 };
 	Kind kind = BVH_GPU;
-	Buffer a, b;           // nodes (or the BVH4_GPU blocks) and triangles
+	Buffer a, b, c, d;     // the layout's buffers, the kernel's first arguments (see Upload)
 	Buffer rays, results;  // the last batch
 	std::string error;
+
+	/// The layout's buffers in kernel argument order.
+	int BufferCount() const { return kind == BVH4_GPU ? 1 : kind == TLAS ? 4 : 2; }
+	const Buffer& Arg( int i ) const { return i == 0 ? a : i == 1 ? b : i == 2 ? c : d; }
 
 	bool Upload( const Device& dev, const tinybvh::BVH_GPU& bvh )
 	{
@@ -385,12 +412,34 @@ struct Scene
 		return a.Create( dev, (size_t)bvh.usedNodes * sizeof( tinybvh::GPUNodeCW ), bvh.bvh8Node, &error ) &&
 			b.Create( dev, (size_t)bvh.usedTris * sizeof( tinybvh::GPUTriangle ), bvh.bvh8Tris, &error );
 	}
+	/// TLAS_GPU: its four buffers as they are (TLAS nodes, instances, GPUBLAS table, BLAS blocks).
+	/// UploadTLAS alone refreshes the first two after a per-frame ConvertFrom (same BLASes).
+	bool Upload( const Device& dev, const tinybvh::TLAS_GPU& tlas )
+	{
+		return UploadTLAS( dev, tlas ) && c.Create( dev, (size_t)tlas.blasCount * sizeof( tinybvh::GPUBLAS ), tlas.blas, &error ) &&
+			d.Create( dev, (size_t)tlas.blasBlocks * 16, tlas.blasData, &error );
+	}
+	bool UploadTLAS( const Device& dev, const tinybvh::TLAS_GPU& tlas )
+	{
+		kind = TLAS;
+		return a.Create( dev, (size_t)tlas.usedNodes * sizeof( tinybvh::GPUNode2 ), tlas.tlasNode, &error ) &&
+			b.Create( dev, (size_t)tlas.instCount * sizeof( tinybvh::GPUInstance ), tlas.instances, &error );
+	}
 
 	/// Closest hits of count rays into hits. *ms: kernel time from its profiling event.
 	bool Trace( const Device& dev, const Program& prog, const tinybvh::GPURay* in, uint32_t count, tinybvh::GPUHit* hits, double* ms = nullptr )
 	{
+		if (kind == TLAS) { error = "a TLAS traces into GPUInstHit"; return false; }
 		return Run( dev, prog.trace[kind], in, count, hits, sizeof( tinybvh::GPUHit ), ms );
 	}
+	/// TLAS: closest hits with their instance.
+	bool Trace( const Device& dev, const Program& prog, const tinybvh::GPURay* in, uint32_t count, tinybvh::GPUInstHit* hits, double* ms = nullptr )
+	{
+		if (kind != TLAS) { error = "only a TLAS traces into GPUInstHit"; return false; }
+		return Run( dev, prog.trace[kind], in, count, hits, sizeof( tinybvh::GPUInstHit ), ms );
+	}
+	/// The size of one closest-hit result of this kind (for Prepare).
+	size_t HitSize() const { return kind == TLAS ? sizeof( tinybvh::GPUInstHit ) : sizeof( tinybvh::GPUHit ); }
 	/// 1 per ray where something is hit before tmax, else 0.
 	bool Occluded( const Device& dev, const Program& prog, const tinybvh::GPURay* in, uint32_t count, uint32_t* flags, double* ms = nullptr )
 	{
@@ -414,8 +463,8 @@ struct Scene
 	bool Launch( const Device& dev, cl_kernel kernel, uint32_t count, double* ms )
 	{
 		cl_uint arg = 0;
-		cl_int e = clSetKernelArg( kernel, arg++, sizeof( cl_mem ), &a.mem );
-		if (kind != BVH4_GPU) e |= clSetKernelArg( kernel, arg++, sizeof( cl_mem ), &b.mem );
+		cl_int e = CL_SUCCESS;
+		for (int i = 0; i < BufferCount(); i++) e |= clSetKernelArg( kernel, arg++, sizeof( cl_mem ), &Arg( i ).mem );
 		e |= clSetKernelArg( kernel, arg++, sizeof( cl_mem ), &rays.mem );
 		e |= clSetKernelArg( kernel, arg++, sizeof( cl_mem ), &results.mem );
 		const cl_uint n = count;
@@ -450,7 +499,7 @@ inline tinybvh::GPURay ToGPURay( const tinybvh::Ray& r )
 {
 	tinybvh::GPURay g;
 	g.ox = r.O.x, g.oy = r.O.y, g.oz = r.O.z, g.tmax = r.hit.t;
-	g.dx = r.D.x, g.dy = r.D.y, g.dz = r.D.z, g.pad = 0;
+	g.dx = r.D.x, g.dy = r.D.y, g.dz = r.D.z, g.mask = r.mask;
 	return g;
 }
 

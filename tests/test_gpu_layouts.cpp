@@ -431,4 +431,107 @@ TEST( GPULayouts, CWBVHSaveLoad )
 	std::remove( file.c_str() );
 }
 
+// ---- GPU TLAS ---------------------------------------------------------------------------------
+
+// TLAS_GPU's CPU reference (the kernels' code) against the CPU TLAS: 40 instances of teapot and
+// bunny_lowres, each in all three GPU layouts, rotated, scaled (some mirrored) and translated; the
+// same answers from ConvertFrom and from Build; ray masks that leave out part of the instances.
+TEST( GPUTLAS, CPUReferenceMatchesCPUTLAS )
+{
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	tbt::GPUTLASScene s;
+	ASSERT_TRUE( s.Make( teapot.tris, bunny.tris, 40, 2024 ) );
+	EXPECT_EQ( s.gpu.instCount, 40u );
+	EXPECT_EQ( s.gpu.blasCount, 6u );
+	const tbt::SceneBounds b = s.Bounds();
+	const std::vector<tbt::ORay> rays = s.Rays( tbt::TestRayCount( 50000 ), 99 );
+	const std::vector<tbt::TLASHit> want = tbt::TraceTLAS( s.cpu, rays );
+	const std::vector<float> occT = tbt::TLASOcclusionDistances( want, b.extent, 5 );
+	const std::vector<uint8_t> wantOcc = tbt::OccludedTLAS( s.cpu, rays, occT );
+	tbt::CompareTLAS( "TLAS_GPU (ConvertFrom)", want, tbt::TraceTLAS( s.gpu, rays ), wantOcc, tbt::OccludedTLAS( s.gpu, rays, occT ), b );
+	tbt::CompareTLAS( "TLAS_GPU (Build)", want, tbt::TraceTLAS( s.gpuBuilt, rays ), wantOcc, tbt::OccludedTLAS( s.gpuBuilt, rays, occT ), b );
+	// masks: instances with mask bit (i % 3) only, rays with two of the three bits
+	for (size_t i = 0; i < s.inst.size(); i++) s.inst[i].mask = 1u << ( i % 3 );
+	s.cpu.Build( s.inst.data(), (uint32_t)s.inst.size(), s.cpuBlas, 6 );
+	ASSERT_TRUE( s.gpu.ConvertFrom( s.cpu ) ) << s.gpu.LastError();
+	const std::vector<tbt::TLASHit> masked = tbt::TraceTLAS( s.cpu, rays, 5 );
+	tbt::CompareTLAS( "TLAS_GPU (mask 5)", masked, tbt::TraceTLAS( s.gpu, rays, 5 ), tbt::OccludedTLAS( s.cpu, rays, occT, 5 ),
+		tbt::OccludedTLAS( s.gpu, rays, occT, 5 ), b );
+	size_t masked1 = 0;
+	for (const tbt::TLASHit& h : masked) masked1 += h.hit && h.inst % 3 == 1;
+	EXPECT_EQ( masked1, 0u ) << "hits on instances the mask leaves out";
+}
+
+// 2000 instances of two small meshes (parts of teapot and bunny_lowres): a deeper TLAS, leaves of
+// several instances, rays through many overlapping instance boxes.
+TEST( GPUTLAS, ManyInstances )
+{
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	const std::vector<bvhvec4> a( teapot.tris.begin(), teapot.tris.begin() + 3 * 200 ), b( bunny.tris.begin(), bunny.tris.begin() + 3 * 150 );
+	tbt::GPUTLASScene s;
+	ASSERT_TRUE( s.Make( a, b, 2000, 77 ) );
+	uint32_t multi = 0;
+	for (uint32_t i = 0; i < s.cpu.usedNodes; i++) multi += s.cpu.bvhNode[i].triCount > 1;
+	EXPECT_GT( multi, 0u ) << "expected TLAS leaves of more than one instance";
+	const tbt::SceneBounds bounds = s.Bounds();
+	const std::vector<tbt::ORay> rays = s.Rays( tbt::TestRayCount( 20000 ), 3 );
+	const std::vector<tbt::TLASHit> want = tbt::TraceTLAS( s.cpu, rays );
+	const std::vector<float> occT = tbt::TLASOcclusionDistances( want, bounds.extent, 9 );
+	tbt::CompareTLAS( "TLAS_GPU (2000 instances)", want, tbt::TraceTLAS( s.gpu, rays ), tbt::OccludedTLAS( s.cpu, rays, occT ),
+		tbt::OccludedTLAS( s.gpu, rays, occT ), bounds );
+}
+
+// Rays that must miss (NaN / inf / zero direction), an empty TLAS, an empty BLAS, and the errors:
+// a BLAS in a CPU layout, a blasIdx beyond the BLAS list, a source that is no TLAS.
+TEST( GPUTLAS, BadRaysEmptyAndErrors )
+{
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	tbt::GPUTLASScene s;
+	ASSERT_TRUE( s.Make( teapot.tris, teapot.tris, 6, 7 ) );
+	const bvhvec3 c = ( s.cpu.aabbMin + s.cpu.aabbMax ) * 0.5f;
+	const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+	const bvhvec3 origins[4] = { bvhvec3( nan, c.y, c.z ), bvhvec3( c.x, inf, c.z ), c, c };
+	const bvhvec3 dirs[4] = { bvhvec3( 0, 0, 1 ), bvhvec3( 0, 0, 1 ), bvhvec3( nan, 0, 1 ), bvhvec3( 0, 0, 0 ) };
+	for (int k = 0; k < 4; k++)
+	{
+		tinybvh::Ray r( origins[k], dirs[k] );
+		r.D = dirs[k], r.O = origins[k];  // unnormalised, as given
+		EXPECT_EQ( s.gpu.Intersect( r ), 0 ) << k;
+		EXPECT_EQ( r.hit.t, 1e30f ) << k;
+		EXPECT_FALSE( s.gpu.IsOccluded( r ) ) << k;
+	}
+	// empty TLAS; a TLAS over an empty BLAS
+	tinybvh::BVH none, emptyTlas;
+	none.Build( teapot.tris.data(), 0 );
+	tinybvh::BVH_GPU emptyBlas;
+	ASSERT_TRUE( emptyBlas.ConvertFrom( none ) );
+	tinybvh::BVHBase* cpuList[1] = { &none };
+	const tinybvh::BVHBase* gpuList[1] = { &emptyBlas };
+	tinybvh::BLASInstance one( 0 );
+	emptyTlas.Build( &one, 0, cpuList, 1 );
+	tinybvh::TLAS_GPU g;
+	ASSERT_TRUE( g.SetBLASes( gpuList, 1 ) && g.ConvertFrom( emptyTlas ) ) << g.LastError();
+	tinybvh::Ray r( c, bvhvec3( 0, 0, 1 ) );
+	EXPECT_EQ( g.Intersect( r ), 0 );
+	EXPECT_FALSE( g.IsOccluded( r ) );
+	tinybvh::BVH overEmpty;
+	overEmpty.Build( &one, 1, cpuList, 1 );
+	ASSERT_TRUE( g.ConvertFrom( overEmpty ) ) << g.LastError();
+	g.Intersect( r );
+	EXPECT_EQ( r.hit.t, 1e30f );
+	// errors
+	const tinybvh::BVHBase* cpuLayout[1] = { &s.mesh[0].bvh };
+	EXPECT_FALSE( g.SetBLASes( cpuLayout, 1 ) );
+	EXPECT_NE( std::string( g.LastError() ).find( "not a converted" ), std::string::npos ) << g.LastError();
+	ASSERT_TRUE( g.SetBLASes( s.gpuBlas, 2 ) );
+	EXPECT_FALSE( g.ConvertFrom( s.cpu ) );  // instances use BLASes 0..5
+	EXPECT_NE( std::string( g.LastError() ).find( "blasIdx" ), std::string::npos ) << g.LastError();
+	EXPECT_FALSE( g.ConvertFrom( s.mesh[0].bvh ) );
+	EXPECT_NE( std::string( g.LastError() ).find( "not a TLAS" ), std::string::npos ) << g.LastError();
+	g.Intersect( r );  // after a failed conversion: every ray misses
+	EXPECT_EQ( r.hit.t, 1e30f );
+}
+
 } // namespace

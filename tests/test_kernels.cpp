@@ -3,10 +3,13 @@
 // occlusion of TINYBVH_TEST_RAYS (default 100k) rays per shared scene against BVH::Intersect /
 // IsOccluded (disagreements settled by the brute-force oracle in double), plus the kernels against
 // the layout's CPU reference; NaN / inf / zero-direction rays miss; a deep tree; an empty scene.
+// The TLAS kernels against the CPU TLAS (40 instances over six BLASes in all three layouts, masks)
+// and against the TLAS_GPU CPU reference; bad rays and an empty TLAS.
 // Every test is skipped, with the reason, when no OpenCL device exists. The program is built once
 // per process (PoCL also caches the compiled binary across processes).
 // Throughput figures: TINYBVH_GPU_BENCH=1 runs Kernels.Throughput (primary / shadow / diffuse rays,
-// best of 5 interleaved runs by profiling events; TINYBVH_GPU_BENCH_SCENE picks the scene, samurai_monastry by default).
+// per layout and through a one-instance TLAS, best of 5 interleaved runs by profiling events;
+// TINYBVH_GPU_BENCH_SCENE picks the scene, samurai_monastry by default).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -296,21 +299,18 @@ struct Rng
 	float Next() { s ^= s << 13, s ^= s >> 7, s ^= s << 17; return (float)( ( s >> 40 ) & 0xffffff ) / 16777216.0f; }
 };
 
-TEST( Kernels, Throughput )
+// The bench rays on a scene: primary rays of a pinhole camera looking at the centre of the bounds from
+// the one of 8 candidate viewpoints (around the centre, at two heights) that sees the most geometry;
+// shadow rays from their hits to a point light above the centre, diffuse rays into the cosine
+// hemisphere there.
+struct BenchRays
 {
-	const char* on = std::getenv( "TINYBVH_GPU_BENCH" );
-	if (!on || !*on || *on == '0') GTEST_SKIP() << "set TINYBVH_GPU_BENCH=1 to measure MRays/s";
-	TBT_NEED_OPENCL();
-	CL& cl = Shared();
-	const char* sceneEnv = std::getenv( "TINYBVH_GPU_BENCH_SCENE" );
-	const std::string name = sceneEnv && *sceneEnv ? sceneEnv : "samurai_monastry";
-	TBT_LOAD_SCENE( mesh, name );
-	tbt::GPULayouts l;
-	ASSERT_TRUE( l.Make( mesh.tris ) );
-	const tinybvh::BVH& bvh = l.bvh;
-
-	// primary: a pinhole camera looking at the centre of the bounds from the one of 8 candidate
-	// viewpoints (around the centre, at two heights) that sees the most geometry
+	std::vector<tinybvh::Ray> primary, shadow, diffuse;
+};
+BenchRays MakeBenchRays( const tbx::Mesh& mesh, const tinybvh::BVH& bvh )
+{
+	BenchRays out;
+	std::vector<tinybvh::Ray>&primary = out.primary, &shadow = out.shadow, &diffuse = out.diffuse;
 	const bvhvec3 lo = bvh.aabbMin, hi = bvh.aabbMax, c = ( lo + hi ) * 0.5f, ext = hi - lo;
 	auto camera = [&]( const bvhvec3& eye, int W, int H ) {
 		const bvhvec3 fwd = tinybvh::tinybvh_normalize( c - eye ), right = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( fwd, bvhvec3( 0, 1, 0 ) ) );
@@ -331,10 +331,8 @@ TEST( Kernels, Throughput )
 		const size_t h = camera( e, 48, 32 ).first;
 		if (h > most) most = h, eye = e;
 	}
-	std::vector<tinybvh::Ray> primary = camera( eye, 384, 256 ).second;
-	// shadow rays to a point light above the centre, diffuse rays into the cosine hemisphere
+	primary = camera( eye, 384, 256 ).second;
 	const bvhvec3 light = c + bvhvec3( 0.1f * ext.x, 0.45f * ext.y, 0.05f * ext.z );
-	std::vector<tinybvh::Ray> shadow, diffuse;
 	Rng rng{ 0x9e3779b97f4a7c15ull };
 	for (const tinybvh::Ray& r : primary)
 	{
@@ -351,30 +349,172 @@ TEST( Kernels, Throughput )
 		diffuse.emplace_back( P, tu * ( std::cos( phi ) * sr ) + tv * ( std::sin( phi ) * sr ) + n * std::sqrt( 1 - r2 ) );
 	}
 	for (tinybvh::Ray& r : primary) r.hit = tinybvh::Intersection(), r.hit.t = 1e30f;
+	return out;
+}
+
+bool BenchOn()
+{
+	const char* on = std::getenv( "TINYBVH_GPU_BENCH" );
+	return on && *on && *on != '0';
+}
+std::string BenchScene()
+{
+	const char* sceneEnv = std::getenv( "TINYBVH_GPU_BENCH_SCENE" );
+	return sceneEnv && *sceneEnv ? sceneEnv : "samurai_monastry";
+}
+
+// Best-of-5 kernel times (after a warm-up round) of several uploaded layouts taking turns on the same
+// rays, so that load from other processes affects them alike; MRays/s per scene.
+std::vector<double> BestMRays( CL& cl, tinybvh_cl::Scene* scenes, int count, const std::vector<tinybvh::Ray>& rays, bool occlusion )
+{
+	std::vector<tinybvh::GPURay> in;
+	for (const tinybvh::Ray& r : rays) in.push_back( tinybvh_cl::ToGPURay( r ) );
+	std::vector<double> best( count, 1e30 ), mrays( count, 0 );
+	for (int k = 0; k < count; k++)
+		if (!scenes[k].Prepare( cl.dev, in.data(), (uint32_t)in.size(), scenes[k].HitSize() )) { ADD_FAILURE() << scenes[k].error; return mrays; }
+	for (int round = 0; round < 6; round++) for (int k = 0; k < count; k++)
+	{
+		double ms = 0;
+		const int kind = scenes[k].kind;
+		if (!scenes[k].Launch( cl.dev, occlusion ? cl.prog.occluded[kind] : cl.prog.trace[kind], (uint32_t)in.size(), &ms )) { ADD_FAILURE() << scenes[k].error; return mrays; }
+		if (round > 0 && ms < best[k]) best[k] = ms;
+	}
+	for (int k = 0; k < count; k++) mrays[k] = in.size() / ( best[k] * 1e-3 ) * 1e-6;
+	return mrays;
+}
+
+TEST( Kernels, Throughput )
+{
+	if (!BenchOn()) GTEST_SKIP() << "set TINYBVH_GPU_BENCH=1 to measure MRays/s";
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	const std::string name = BenchScene();
+	TBT_LOAD_SCENE( mesh, name );
+	tbt::GPULayouts l;
+	ASSERT_TRUE( l.Make( mesh.tris ) );
+	const BenchRays bench = MakeBenchRays( mesh, l.bvh );
+	const std::vector<tinybvh::Ray>&primary = bench.primary, &shadow = bench.shadow, &diffuse = bench.diffuse;
 
 	struct Set { const char* name; const std::vector<tinybvh::Ray>* rays; bool occlusion; } sets[3] = {
 		{ "primary", &primary, false }, { "shadow", &shadow, true }, { "diffuse", &diffuse, false } };
 	std::printf( "[ bench    ] %s, %u triangles, device %s\n", name.c_str(), mesh.triCount, cl.dev.name.c_str() );
 	std::printf( "[ bench    ] %-8s %8s %12s %12s %12s   (MRays/s: best of 5 interleaved runs, profiling events)\n", "rays", "count", "BVH_GPU", "BVH4_GPU", "CWBVH" );
+	tinybvh_cl::Scene s[3];
+	ASSERT_TRUE( s[0].Upload( cl.dev, l.g2 ) && s[1].Upload( cl.dev, l.g4 ) && s[2].Upload( cl.dev, l.g8 ) );
 	for (const Set& set : sets)
 	{
-		std::vector<tinybvh::GPURay> in;
-		for (const tinybvh::Ray& r : *set.rays) in.push_back( tinybvh_cl::ToGPURay( r ) );
-		// the three layouts take turns (a warm-up round, then 5 timed rounds), so load from other
-		// processes on the machine affects them alike; best per layout
-		tinybvh_cl::Scene s[3];
-		ASSERT_TRUE( s[0].Upload( cl.dev, l.g2 ) && s[1].Upload( cl.dev, l.g4 ) && s[2].Upload( cl.dev, l.g8 ) );
-		double best[3] = { 1e30, 1e30, 1e30 }, mrays[3];
-		for (int k = 0; k < 3; k++) ASSERT_TRUE( s[k].Prepare( cl.dev, in.data(), (uint32_t)in.size(), sizeof( tinybvh::GPUHit ) ) ) << s[k].error;
-		for (int round = 0; round < 6; round++) for (int k = 0; k < 3; k++)
-		{
-			double ms = 0;
-			ASSERT_TRUE( s[k].Launch( cl.dev, set.occlusion ? cl.prog.occluded[k] : cl.prog.trace[k], (uint32_t)in.size(), &ms ) ) << s[k].error;
-			if (round > 0 && ms < best[k]) best[k] = ms;
-		}
-		for (int k = 0; k < 3; k++) mrays[k] = in.size() / ( best[k] * 1e-3 ) * 1e-6;
-		std::printf( "[ bench    ] %-8s %8zu %12.2f %12.2f %12.2f\n", set.name, in.size(), mrays[0], mrays[1], mrays[2] );
+		const std::vector<double> mrays = BestMRays( cl, s, 3, *set.rays, set.occlusion );
+		std::printf( "[ bench    ] %-8s %8zu %12.2f %12.2f %12.2f\n", set.name, set.rays->size(), mrays[0], mrays[1], mrays[2] );
 	}
+
+	// the TLAS kernel against the BLAS kernel on the same geometry: one identity instance of the
+	// scene over a BVH_GPU and over a CWBVH BLAS
+	tinybvh::BLASInstance inst[2] = { tinybvh::BLASInstance( 0 ), tinybvh::BLASInstance( 0 ) };
+	tinybvh::BVHBase* blas2[1] = { &l.g2 };
+	tinybvh::BVHBase* blas8[1] = { &l.g8 };
+	tinybvh::TLAS_GPU t2, t8;
+	ASSERT_TRUE( t2.Build( &inst[0], 1, blas2, 1 ) && t8.Build( &inst[1], 1, blas8, 1 ) ) << t2.LastError() << t8.LastError();
+	tinybvh_cl::Scene st[4];
+	ASSERT_TRUE( st[0].Upload( cl.dev, l.g2 ) && st[1].Upload( cl.dev, t2 ) && st[2].Upload( cl.dev, l.g8 ) && st[3].Upload( cl.dev, t8 ) );
+	std::printf( "[ bench    ] %-8s %8s %12s %12s %12s %12s   (TLAS: one identity instance)\n", "rays", "count", "BVH_GPU", "TLAS>BVH_GPU",
+		"CWBVH", "TLAS>CWBVH" );
+	for (const Set& set : sets)
+	{
+		const std::vector<double> m = BestMRays( cl, st, 4, *set.rays, set.occlusion );
+		std::printf( "[ bench    ] %-8s %8zu %12.2f %12.2f %12.2f %12.2f\n", set.name, set.rays->size(), m[0], m[1], m[2], m[3] );
+	}
+}
+
+// ---- GPU TLAS ---------------------------------------------------------------------------------
+
+// The TLAS kernels (trace_tlas / occluded_tlas) against the CPU TLAS: 40 instances of teapot and
+// bunny_lowres (six BLASes: both meshes in all three GPU layouts), rotated, scaled (some mirrored)
+// and translated; all instances, then a ray mask that leaves a third of them out; and against the
+// TLAS_GPU CPU reference (the same code: differences only from the device compiler's arithmetic).
+TEST( Kernels, TLASMatchesCPUTLAS )
+{
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	tbt::GPUTLASScene s;
+	ASSERT_TRUE( s.Make( teapot.tris, bunny.tris, 40, 2024 ) );
+	const tbt::SceneBounds b = s.Bounds();
+	const std::vector<tbt::ORay> rays = s.Rays( tbt::TestRayCount( 100000 ), 31 );
+	for (const uint32_t mask : { 0xFFFFu, 5u })
+	{
+		if (mask == 5)
+		{
+			for (size_t i = 0; i < s.inst.size(); i++) s.inst[i].mask = 1u << ( i % 3 );
+			s.cpu.Build( s.inst.data(), (uint32_t)s.inst.size(), s.cpuBlas, 6 );
+			ASSERT_TRUE( s.gpu.ConvertFrom( s.cpu ) ) << s.gpu.LastError();
+		}
+		const std::vector<tbt::TLASHit> want = tbt::TraceTLAS( s.cpu, rays, mask ), ref = tbt::TraceTLAS( s.gpu, rays, mask );
+		const std::vector<float> occT = tbt::TLASOcclusionDistances( want, b.extent, 17 );
+		const std::vector<uint8_t> wantOcc = tbt::OccludedTLAS( s.cpu, rays, occT, mask ), refOcc = tbt::OccludedTLAS( s.gpu, rays, occT, mask );
+		std::vector<tinybvh::GPURay> in = ToGPU( rays ), inOcc = ToGPU( rays, &occT );
+		for (size_t i = 0; i < in.size(); i++) in[i].mask = inOcc[i].mask = mask;
+		tinybvh_cl::Scene g;
+		ASSERT_TRUE( g.Upload( cl.dev, s.gpu ) ) << g.error;
+		std::vector<tinybvh::GPUInstHit> hits( in.size() );
+		std::vector<uint32_t> flags( in.size() );
+		double msClosest = 0, msOcc = 0;
+		ASSERT_TRUE( g.Trace( cl.dev, cl.prog, in.data(), (uint32_t)in.size(), hits.data(), &msClosest ) ) << g.error;
+		ASSERT_TRUE( g.Occluded( cl.dev, cl.prog, inOcc.data(), (uint32_t)inOcc.size(), flags.data(), &msOcc ) ) << g.error;
+		std::vector<tbt::TLASHit> got( in.size() );
+		std::vector<uint8_t> gotOcc( in.size() );
+		size_t refDiffer = 0;
+		for (size_t i = 0; i < in.size(); i++)
+		{
+			const tinybvh::GPUInstHit& h = hits[i];
+			if (h.hit.prim != 0xffffffffu) got[i].hit = true, got[i].t = h.hit.t, got[i].prim = h.hit.prim, got[i].inst = h.inst;
+			gotOcc[i] = flags[i] ? 1 : 0;
+			refDiffer += got[i].hit != ref[i].hit || ( got[i].hit && ( got[i].inst != ref[i].inst || got[i].prim != ref[i].prim ) ) || gotOcc[i] != refOcc[i];
+		}
+		const std::string what = "TLAS kernel (mask " + std::to_string( mask ) + ")";
+		tbt::CompareTLAS( what, want, got, wantOcc, gotOcc, b );
+		EXPECT_LE( refDiffer, in.size() / 1000 ) << what << ": kernel and CPU reference differ too often";
+		std::printf( "[ kernel   ] %s: closest %.1f ms, occluded %.1f ms; vs CPU reference: %zu rays differ\n", what.c_str(), msClosest, msOcc, refDiffer );
+	}
+}
+
+// Rays that must miss through the TLAS kernels; an empty TLAS.
+TEST( Kernels, TLASBadRaysAndEmpty )
+{
+	TBT_NEED_OPENCL();
+	CL& cl = Shared();
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	tbt::GPUTLASScene s;
+	ASSERT_TRUE( s.Make( teapot.tris, teapot.tris, 6, 7 ) );
+	const bvhvec3 c = ( s.cpu.aabbMin + s.cpu.aabbMax ) * 0.5f;
+	const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+	const float bad[][6] = { { nan, c.y, c.z, 0, 0, 1 }, { c.x, c.y, c.z, nan, 0, 1 }, { c.x, inf, c.z, 0, 0, 1 }, { c.x, c.y, c.z, 0, 0, 0 },
+		{ c.x, c.y, c.z, -inf, 0, 0 } };
+	std::vector<tinybvh::GPURay> rays;
+	for (const auto& r : bad) rays.push_back( tinybvh::GPURay{ r[0], r[1], r[2], 1e30f, r[3], r[4], r[5], 0xffffffffu } );
+	auto checkMiss = [&]( const char* what, const tinybvh::TLAS_GPU& tlas ) {
+		tinybvh_cl::Scene g;
+		ASSERT_TRUE( g.Upload( cl.dev, tlas ) ) << g.error;
+		std::vector<tinybvh::GPUInstHit> hits( rays.size() );
+		std::vector<uint32_t> occ( rays.size() );
+		ASSERT_TRUE( g.Trace( cl.dev, cl.prog, rays.data(), (uint32_t)rays.size(), hits.data() ) ) << g.error;
+		ASSERT_TRUE( g.Occluded( cl.dev, cl.prog, rays.data(), (uint32_t)rays.size(), occ.data() ) ) << g.error;
+		for (size_t i = 0; i < rays.size(); i++)
+		{
+			EXPECT_EQ( hits[i].hit.prim, 0xffffffffu ) << what << " ray " << i;
+			EXPECT_EQ( hits[i].inst, 0xffffffffu ) << what << " ray " << i;
+			EXPECT_EQ( hits[i].hit.t, 1e30f ) << what << " ray " << i;
+			EXPECT_EQ( occ[i], 0u ) << what << " ray " << i;
+		}
+	};
+	checkMiss( "TLAS", s.gpu );
+	tinybvh::BVH emptyTlas;
+	tinybvh::BLASInstance none( 0 );
+	emptyTlas.Build( &none, 0, s.cpuBlas, 6 );
+	tinybvh::TLAS_GPU empty;
+	ASSERT_TRUE( empty.SetBLASes( s.gpuBlas, 6 ) && empty.ConvertFrom( emptyTlas ) ) << empty.LastError();
+	rays.push_back( tinybvh::GPURay{ c.x, c.y, c.z, 1e30f, 0, 0, 1, 0xffffffffu } );
+	checkMiss( "empty TLAS", empty );
 }
 
 } // namespace

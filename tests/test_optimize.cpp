@@ -43,6 +43,35 @@ TEST_P( SceneOptimize, VerboseRoundTripKeepsTheTree )
 	EXPECT_TRUE( back.Refit() ) << back.LastError();  // packed parent-before-child
 }
 
+// BVH_Verbose as a layout (API.md: Build / BuildHQ, Intersect, IsOccluded, member bvh): built
+// directly, optimised in place and traced through its own left / right links, against brute force.
+TEST_P( SceneOptimize, VerboseBuildsAndTracesLikeTheOracle )
+{
+	TBT_LOAD_SCENE( mesh, GetParam() );
+	const uint32_t rays = mesh.triCount > 50000 ? 5000 : 20000;
+	BVH_Verbose verbose;
+	verbose.Build( mesh.tris.data(), mesh.triCount );
+	std::string why;
+	ASSERT_TRUE( verbose.Validate( &why ) ) << why;
+	EXPECT_EQ( verbose.bvh.idxCount, verbose.idxCount );
+	EXPECT_FLOAT_EQ( verbose.SAHCost(), verbose.bvh.SAHCost() );
+	EXPECT_TRUE( tbt::MatchesOracle( verbose, mesh.tris, rays, 43 ) );
+	const float before = verbose.SAHCost();
+	ASSERT_TRUE( verbose.Optimize( 3 ) ) << verbose.LastError();
+	EXPECT_LT( verbose.SAHCost(), before );
+	ASSERT_TRUE( verbose.Validate( &why ) ) << why;
+	EXPECT_TRUE( tbt::MatchesOracle( verbose, mesh.tris, rays, 44 ) ) << "after Optimize";
+	BVH_Verbose hq;
+	hq.BuildHQ( mesh.tris.data(), mesh.triCount );
+	ASSERT_TRUE( hq.Validate( &why ) ) << why;
+	EXPECT_TRUE( tbt::MatchesOracle( hq, mesh.tris, rays, 45 ) ) << "BuildHQ";
+	BVH_Verbose empty;  // no tree: every ray misses
+	tinybvh::Ray ray( bvhvec3( 0, 0, -10 ), bvhvec3( 0, 0, 1 ) );
+	EXPECT_EQ( empty.Intersect( ray ), 0 );
+	EXPECT_EQ( ray.hit.t, 1e30f );
+	EXPECT_FALSE( empty.IsOccluded( ray ) );
+}
+
 TEST_P( SceneOptimize, OptimizeLowersSAHAndKeepsAnswers )
 {
 	TBT_LOAD_SCENE( mesh, GetParam() );

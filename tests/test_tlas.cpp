@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "hits.h"
 #include "shapes.h"
 #include "test_common.h"
 
@@ -49,22 +50,8 @@ void AppendTransformed( const std::vector<bvhvec4>& tris, const bvhmat4& m, std:
 // The ray counts below are already small; TINYBVH_TEST_RAYS (the sanitizer run) may only lower them.
 uint32_t RayCount( uint32_t n ) { return std::min( tbt::TestRayCount( n ), n ); }
 
-uint32_t InstOf( const Ray& ray )
-{
-#if INST_IDX_BITS == 32
-	return ray.hit.inst;
-#else
-	return ray.hit.prim >> ( 32 - INST_IDX_BITS );
-#endif
-}
-uint32_t PrimOf( const Ray& ray )
-{
-#if INST_IDX_BITS == 32
-	return ray.hit.prim;
-#else
-	return ray.hit.prim & ( ( 1u << ( 32 - INST_IDX_BITS ) ) - 1 );
-#endif
-}
+uint32_t InstOf( const Ray& ray ) { return tbx::HitInstance( ray.hit ); }
+uint32_t PrimOf( const Ray& ray ) { return tbx::HitPrimitive( ray.hit ); }
 
 // Random rays through the world box of the instances (origins in a box 1.5x as large).
 std::vector<tbt::ORay> WorldRays( const std::vector<float>& flat, size_t count, uint64_t seed )

@@ -15,8 +15,10 @@
 #include <vector>
 
 #include "camera.h"
+#include "hits.h"
 #include "image.h"
 #include "mesh.h"
+#include "options.h"
 #include "parallel.h"
 #include "paths.h"
 #include "timer.h"
@@ -42,19 +44,12 @@ int main( int argc, char** argv )
 {
 	int frames = 3, W = 320, H = 200, grid = 4, window = 0;
 	std::string out = "anim", scene = tbx::SharedPath( "scenes/samurai_monastry.obj" ), bunnyPath = tbx::SharedPath( "scenes/bunny_lowres.obj" );
-	for (int i = 1; i + 1 < argc; i += 2)
-	{
-		const std::string a = argv[i];
-		if (a == "--frames") frames = atoi( argv[i + 1] );
-		else if (a == "--width") W = atoi( argv[i + 1] );
-		else if (a == "--height") H = atoi( argv[i + 1] );
-		else if (a == "--grid") grid = atoi( argv[i + 1] );
-		else if (a == "--out") out = argv[i + 1];
-		else if (a == "--scene") scene = argv[i + 1];
-		else if (a == "--window") window = atoi( argv[i + 1] );
-		else { fprintf( stderr, "unknown option %s\n", argv[i] ); return 2; }
-	}
-	if (frames < 1 || W < 1 || H < 1 || grid < 1) { fprintf( stderr, "bad arguments\n" ); return 2; }
+	const char* usage = "usage: anim [--frames N (3)] [--width W (320)] [--height H (200)] [--grid G: G x G bunnies (4)]\n"
+		"            [--out PREFIX: PREFIX_000.png ... (anim)] [--scene file.obj (samurai_monastry)] [--window 0|1]\n";
+	const int parsed = tbx::ParseOptions( argc, argv, { { "--frames", &frames }, { "--width", &W }, { "--height", &H },
+		{ "--grid", &grid }, { "--out", &out }, { "--scene", &scene }, { "--window", &window } }, usage );
+	if (parsed >= 0) return parsed;
+	if (frames < 1 || W < 1 || H < 1 || grid < 1) { fprintf( stderr, "anim: frames, width, height and grid must be positive\n%s", usage ); return 2; }
 	tbx::Mesh world, bunny;
 	std::string error;
 	if (!tbx::LoadOBJ( scene, world, &error ) || !tbx::LoadOBJ( bunnyPath, bunny, &error )) { fprintf( stderr, "%s\n", error.c_str() ); return 1; }
@@ -131,11 +126,7 @@ int main( int argc, char** argv )
 				bvhvec3 c( 0.6f, 0.7f, 0.9f );  // sky
 				if (ray.hit.t < 1e30f)
 				{
-#if INST_IDX_BITS == 32
-					const uint32_t ii = ray.hit.inst, prim = ray.hit.prim;
-#else
-					const uint32_t ii = ray.hit.prim >> ( 32 - INST_IDX_BITS ), prim = ray.hit.prim & ( ( 1u << ( 32 - INST_IDX_BITS ) ) - 1 );
-#endif
+					const uint32_t ii = tbx::HitInstance( ray.hit ), prim = tbx::HitPrimitive( ray.hit );
 					const BLASInstance& in = inst[ii];
 					const bvhvec4* tri = meshOf[in.blasIdx] ? &meshOf[in.blasIdx]->tris[prim * 3] : &wobbly[prim * 3];
 					const bvhvec3 n0 = tinybvh_cross( bvhvec3( tri[1] ) - bvhvec3( tri[0] ), bvhvec3( tri[2] ) - bvhvec3( tri[0] ) );

@@ -16,8 +16,10 @@
 #include <vector>
 
 #include "camera.h"
+#include "hits.h"
 #include "image.h"
 #include "mesh.h"
+#include "options.h"
 #include "parallel.h"
 #include "paths.h"
 #include "timer.h"
@@ -37,18 +39,12 @@ int main( int argc, char** argv )
 	int frames = 2, W = 320, H = 200, grid = 4;
 	double offset = 1e7;
 	std::string out = "anim_double";
-	for (int i = 1; i + 1 < argc; i += 2)
-	{
-		const std::string a = argv[i];
-		if (a == "--frames") frames = atoi( argv[i + 1] );
-		else if (a == "--width") W = atoi( argv[i + 1] );
-		else if (a == "--height") H = atoi( argv[i + 1] );
-		else if (a == "--grid") grid = atoi( argv[i + 1] );
-		else if (a == "--out") out = argv[i + 1];
-		else if (a == "--offset") offset = atof( argv[i + 1] );
-		else { fprintf( stderr, "unknown option %s\n", argv[i] ); return 2; }
-	}
-	if (frames < 1 || W < 1 || H < 1 || grid < 1) { fprintf( stderr, "bad arguments\n" ); return 2; }
+	const char* usage = "usage: anim_double [--frames N (2)] [--width W (320)] [--height H (200)] [--grid G (4)]\n"
+		"                   [--out PREFIX (anim_double)] [--offset D: distance of the scene from the origin (1e7)]\n";
+	const int parsed = tbx::ParseOptions( argc, argv, { { "--frames", &frames }, { "--width", &W }, { "--height", &H },
+		{ "--grid", &grid }, { "--out", &out }, { "--offset", &offset } }, usage );
+	if (parsed >= 0) return parsed;
+	if (frames < 1 || W < 1 || H < 1 || grid < 1) { fprintf( stderr, "anim_double: frames, width, height and grid must be positive\n%s", usage ); return 2; }
 	tbx::Mesh world, bunny;
 	std::string error;
 	if (!tbx::LoadOBJ( tbx::SharedPath( "scenes/samurai_monastry.obj" ), world, &error ) ||
@@ -121,11 +117,7 @@ int main( int argc, char** argv )
 				Ray r0( cam.eye, d ), r1( bvhvec3( (float)( cam.eye.x + shift.x ), (float)( cam.eye.y + shift.y ), (float)( cam.eye.z + shift.z ) ), d );
 				tlasF0.Intersect( r0 );
 				tlasF1.Intersect( r1 );
-#if INST_IDX_BITS == 32
-				refInst[p] = r0.hit.t < 1e30f ? r0.hit.inst : ~0u, fltInst[p] = r1.hit.t < 1e30f ? r1.hit.inst : ~0u;
-#else
-				refInst[p] = r0.hit.t < 1e30f ? r0.hit.prim >> ( 32 - INST_IDX_BITS ) : ~0u, fltInst[p] = r1.hit.t < 1e30f ? r1.hit.prim >> ( 32 - INST_IDX_BITS ) : ~0u;
-#endif
+				refInst[p] = r0.hit.t < 1e30f ? tbx::HitInstance( r0.hit ) : ~0u, fltInst[p] = r1.hit.t < 1e30f ? tbx::HitInstance( r1.hit ) : ~0u;
 				dblInst[p] = ray.hit.t < 1e300 ? (uint32_t)ray.hit.inst : ~0u;
 				bvhvec3 c( 0.6f, 0.7f, 0.9f );
 				if (ray.hit.t < 1e300)

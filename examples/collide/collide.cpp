@@ -14,6 +14,7 @@
 
 #include "camera.h"
 #include "image.h"
+#include "options.h"
 #include "parallel.h"
 #include "timer.h"
 
@@ -25,15 +26,10 @@ int main( int argc, char** argv )
 {
 	int steps = 200, W = 400, H = 200;
 	std::string out = "collide.png";
-	for (int i = 1; i + 1 < argc; i += 2)
-	{
-		const std::string a = argv[i];
-		if (a == "--steps") steps = atoi( argv[i + 1] );
-		else if (a == "--width") W = atoi( argv[i + 1] );
-		else if (a == "--height") H = atoi( argv[i + 1] );
-		else if (a == "--out") out = argv[i + 1];
-		else { fprintf( stderr, "unknown option %s\n", argv[i] ); return 2; }
-	}
+	const char* usage = "usage: collide [--steps N (200)] [--width W (400)] [--height H (200)] [--out file.png (collide.png)]\n";
+	const int parsed = tbx::ParseOptions( argc, argv, { { "--steps", &steps }, { "--width", &W }, { "--height", &H }, { "--out", &out } }, usage );
+	if (parsed >= 0) return parsed;
+	if (steps < 1 || W < 1 || H < 1) { fprintf( stderr, "collide: steps, width and height must be positive\n%s", usage ); return 2; }
 	// Terrain: an N x N grid over [-5, 5]^2, two triangles per cell.
 	const int N = 128;
 	std::vector<bvhvec4> tris;

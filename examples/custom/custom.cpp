@@ -13,8 +13,10 @@
 #include <vector>
 
 #include "camera.h"
+#include "hits.h"
 #include "image.h"
 #include "mesh.h"
+#include "options.h"
 #include "parallel.h"
 #include "paths.h"
 
@@ -51,14 +53,10 @@ int main( int argc, char** argv )
 {
 	int W = 320, H = 240;
 	std::string out = "custom.png";
-	for (int i = 1; i + 1 < argc; i += 2)
-	{
-		const std::string a = argv[i];
-		if (a == "--width") W = atoi( argv[i + 1] );
-		else if (a == "--height") H = atoi( argv[i + 1] );
-		else if (a == "--out") out = argv[i + 1];
-		else { fprintf( stderr, "unknown option %s\n", argv[i] ); return 2; }
-	}
+	const char* usage = "usage: custom [--width W (320)] [--height H (240)] [--out file.png (custom.png)]\n";
+	const int parsed = tbx::ParseOptions( argc, argv, { { "--width", &W }, { "--height", &H }, { "--out", &out } }, usage );
+	if (parsed >= 0) return parsed;
+	if (W < 1 || H < 1) { fprintf( stderr, "custom: width and height must be positive\n%s", usage ); return 2; }
 	tbx::Mesh teapot;
 	std::string error;
 	if (!tbx::LoadOBJ( tbx::SharedPath( "scenes/teapot.obj" ), teapot, &error )) { fprintf( stderr, "%s\n", error.c_str() ); return 1; }
@@ -100,11 +98,7 @@ int main( int argc, char** argv )
 			bvhvec3 c( 0.55f, 0.65f, 0.85f );
 			if (ray.hit.t < 1e30f)
 			{
-#if INST_IDX_BITS == 32
-				const uint32_t ii = ray.hit.inst, prim = ray.hit.prim;
-#else
-				const uint32_t ii = ray.hit.prim >> ( 32 - INST_IDX_BITS ), prim = ray.hit.prim & ( ( 1u << ( 32 - INST_IDX_BITS ) ) - 1 );
-#endif
+				const uint32_t ii = tbx::HitInstance( ray.hit ), prim = tbx::HitPrimitive( ray.hit );
 				const BLASInstance& in = inst[ii];
 				const bvhvec3 P = ray.O + ray.D * ray.hit.t;
 				const float* m = in.invTransform.cell;

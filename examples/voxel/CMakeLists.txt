@@ -1,7 +1,7 @@
 # voxel: the physically based voxel renderer of the "Ray Tracing with Voxels" series (parts 1-6).
 # voxel_core holds the renderer (world, DDA, sampling, camera / reprojection, modes, output) so that the
 # command line (main.cpp, window.cpp) and the tests (test_voxel.cpp) share it.
-add_library(voxel_core STATIC world.cpp view.cpp sampling.cpp render.cpp output.cpp tinybvh_impl.cpp)
+add_library(voxel_core STATIC world.cpp dda.cpp view.cpp sampling.cpp render.cpp output.cpp tinybvh_impl.cpp)
 target_include_directories(voxel_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}")
 if(TARGET PkgConfig::TBX_OIIO)
   set(_voxel_oiio PkgConfig::TBX_OIIO)

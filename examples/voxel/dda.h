@@ -34,6 +34,54 @@ struct Ray
 namespace detail
 {
 
+// A ray clipped to the box of the filled cells (nothing lies beyond it), in grid units: cell k spans
+// [k, k + 1), boundary k is crossed at t = (k - og) * rg. The start of every walk, scalar or SIMD.
+struct Entry
+{
+	float og[3], dg[3], rg[3];  // origin, direction and reciprocal direction in grid units
+	float sign[3];              // -1 where D < 0, else 1
+	int up[3];                  // 1 where D >= 0: the boundary ahead of cell k is k + up
+	int cell[3];                // the cell the walk starts in
+	float tEntry, tExit;
+	int entryAxis, exitAxis;    // the axis of the entry / exit face; 3: the ray starts / ends inside the box
+};
+// False when the ray misses the box, points away from it, or the box lies beyond tmax. A zero
+// direction component never crosses its slabs; a ray with no direction (all components zero) or a
+// NaN in its origin or direction is no ray and finds nothing (walking it would not end).
+inline bool Enter( const World& w, const float3& O, const float3& D, float tmax, Entry& e )
+{
+	const int N = (int)w.size;
+	if (N == 0 || w.bhi[0] == 0) return false;  // no grid, or nothing filled
+	const float sum = O.x + O.y + O.z + D.x + D.y + D.z;
+	if (sum != sum || ( D.x == 0 && D.y == 0 && D.z == 0 )) return false;
+	const float fN = (float)N, invN = 1.0f / fN;  // exact: N is a power of two
+	e.tEntry = 0, e.tExit = tmax, e.entryAxis = 3, e.exitAxis = 3;
+	for (int a = 0; a < 3; a++)
+	{
+		e.sign[a] = D[a] < 0 ? -1.0f : 1.0f, e.up[a] = D[a] < 0 ? 0 : 1;
+		const float lo = w.blo[a] / fN, hi = w.bhi[a] / fN;
+		float rD = 1e30f;  // D[a] == 0: boundaries ahead of the origin are never reached
+		if (D[a] == 0) { if (O[a] < lo || O[a] >= hi) return false; }
+		else
+		{
+			rD = 1.0f / D[a];
+			const float t0 = ( ( D[a] > 0 ? lo : hi ) - O[a] ) * rD, t1 = ( ( D[a] > 0 ? hi : lo ) - O[a] ) * rD;
+			if (t0 > e.tEntry) e.tEntry = t0, e.entryAxis = a;
+			if (t1 < e.tExit) e.tExit = t1, e.exitAxis = a;
+		}
+		e.og[a] = O[a] * fN, e.dg[a] = D[a] * fN, e.rg[a] = rD * invN;
+	}
+	if (!( e.tEntry <= e.tExit )) return false;
+	// an origin on the far face of the box, moving in, belongs to the cell beyond it: it enters at t = 0
+	for (int a = 0; a < 3 && e.entryAxis == 3; a++) if (D[a] < 0 && e.og[a] >= w.bhi[a]) e.entryAxis = a;
+	for (int a = 0; a < 3; a++)
+	{
+		const int c = (int)std::floor( e.og[a] + e.dg[a] * e.tEntry );
+		e.cell[a] = a == e.entryAxis ? ( e.up[a] ? w.blo[a] : w.bhi[a] - 1 ) : c < w.blo[a] ? w.blo[a] : c > w.bhi[a] - 1 ? w.bhi[a] - 1 : c;
+	}
+	return true;
+}
+
 // The grid walk shared by FindNearest and IsOccluded. Returns true at the first cell that stops the
 // walk: a filled cell, or (when the walk starts inside a filled cell) the first cell that differs from
 // it. Fills t, the cell value and the stepped axis (3 = the ray started in that cell).
@@ -41,43 +89,18 @@ namespace detail
 struct WalkResult { float t; uint32_t value; int axis; float sign[3]; bool inside; };
 inline bool Walk( const World& w, const float3& O, const float3& D, float tmax, WalkResult& r )
 {
+	Entry e;
+	if (!Enter( w, O, D, tmax, e )) return false;
 	const int N = (int)w.size;
-	if (N == 0) return false;
-	const float fN = (float)N;
-	if (w.bhi[0] == 0) return false;  // nothing filled
-	// clip to the box of the filled cells (nothing lies beyond it); a zero direction component never
-	// crosses its slabs
-	float rD[3], tEntry = 0, tExit = tmax;
-	int entryAxis = 3, exitAxis = 3;
-	for (int a = 0; a < 3; a++)
-	{
-		r.sign[a] = D[a] < 0 ? -1.0f : 1.0f;
-		const float lo = w.blo[a] / fN, hi = w.bhi[a] / fN;
-		if (D[a] == 0)
-		{
-			if (O[a] < lo || O[a] >= hi) return false;
-			rD[a] = 1e30f;  // boundaries ahead of the origin are never reached
-			continue;
-		}
-		rD[a] = 1.0f / D[a];
-		const float t0 = ( ( D[a] > 0 ? lo : hi ) - O[a] ) * rD[a], t1 = ( ( D[a] > 0 ? hi : lo ) - O[a] ) * rD[a];
-		if (t0 > tEntry) tEntry = t0, entryAxis = a;
-		if (t1 < tExit) tExit = t1, exitAxis = a;
-	}
-	if (!( tEntry <= tExit )) return false;  // misses the cube, points away from it, or it lies beyond tmax
-	// grid units: cell k spans [k, k + 1); boundary k is crossed at t = (k - og) * rg
-	const float invN = 1.0f / fN;  // exact: N is a power of two
-	const float ogx = O.x * fN, ogy = O.y * fN, ogz = O.z * fN, rgx = rD[0] * invN, rgy = rD[1] * invN, rgz = rD[2] * invN;
-	const float dgx = D.x * fN, dgy = D.y * fN, dgz = D.z * fN;
-	const int sx = D.x < 0 ? -1 : 1, sy = D.y < 0 ? -1 : 1, sz = D.z < 0 ? -1 : 1;
-	const int ux = sx > 0, uy = sy > 0, uz = sz > 0;  // the boundary ahead of cell k is k + u
-	auto clampCell = [N]( int v, int lo, int hi ) { return v < lo ? lo : v > hi ? hi : v; };
-	int x = clampCell( (int)std::floor( ogx + dgx * tEntry ), w.blo[0], w.bhi[0] - 1 );
-	int y = clampCell( (int)std::floor( ogy + dgy * tEntry ), w.blo[1], w.bhi[1] - 1 );
-	int z = clampCell( (int)std::floor( ogz + dgz * tEntry ), w.blo[2], w.bhi[2] - 1 );
-	if (entryAxis == 0) x = ux ? w.blo[0] : w.bhi[0] - 1;
-	if (entryAxis == 1) y = uy ? w.blo[1] : w.bhi[1] - 1;
-	if (entryAxis == 2) z = uz ? w.blo[2] : w.bhi[2] - 1;
+	for (int a = 0; a < 3; a++) r.sign[a] = e.sign[a];
+	const float tExit = e.tExit;
+	const int entryAxis = e.entryAxis, exitAxis = e.exitAxis;
+	const float ogx = e.og[0], ogy = e.og[1], ogz = e.og[2], rgx = e.rg[0], rgy = e.rg[1], rgz = e.rg[2];
+	const float dgx = e.dg[0], dgy = e.dg[1], dgz = e.dg[2];
+	const int ux = e.up[0], uy = e.up[1], uz = e.up[2];
+	const int sx = 2 * ux - 1, sy = 2 * uy - 1, sz = 2 * uz - 1;
+	auto clampCell = []( int v, int lo, int hi ) { return v < lo ? lo : v > hi ? hi : v; };
+	int x = e.cell[0], y = e.cell[1], z = e.cell[2];
 	float tx = ( x + ux - ogx ) * rgx, ty = ( y + uy - ogy ) * rgy, tz = ( z + uz - ogz ) * rgz;
 	const float dx = std::fabs( rgx ), dy = std::fabs( rgy ), dz = std::fabs( rgz );
 	const int64_t NN = (int64_t)N * N, stepX = sx, stepY = sy * (int64_t)N, stepZ = sz * NN;
@@ -91,7 +114,7 @@ inline bool Walk( const World& w, const float3& O, const float3& D, float tmax, 
 	const uint32_t start = entryAxis == 3 ? cells[idx] : 0;
 	const bool inside = start != 0;
 	r.inside = inside;
-	float t = tEntry;
+	float t = e.tEntry;
 	int axis = entryAxis;
 	// Crosses the empty cube of cells [l, l + size)^3 that holds the ray: on to the cell beyond its exit
 	// face (across the face, where the ray is, kept inside the cube). False when the ray ends first.
@@ -112,7 +135,7 @@ inline bool Walk( const World& w, const float3& O, const float3& D, float tmax, 
 	{
 		// empty space, "proximity clouds" (Cohen & Sheffer 1994): with the nearest filled brick (cell) at
 		// Chebyshev distance d, the (2d - 1)^3 bricks (cells) around this one are empty: one step crosses them
-		if (!inside)
+		if (!inside && w.skipEmpty)
 		{
 			const int db = bricks[( x >> S ) + ( y >> S ) * B + ( z >> S ) * B * B];
 			if (db)
@@ -146,19 +169,32 @@ inline bool Walk( const World& w, const float3& O, const float3& D, float tmax, 
 
 } // namespace detail
 
+namespace detail
+{
+// A walk's result as a hit on the ray.
+inline void StoreHit( const WalkResult& r, Ray& ray )
+{
+	ray.t = r.t, ray.voxel = r.value, ray.inside = r.inside;
+	ray.N = float3( 0 );
+	if (r.axis < 3) ray.N[r.axis] = -r.sign[r.axis];
+	else ray.N = tinybvh_normalize( ray.D ) * -1.0f;  // hit at the origin: no face was crossed
+}
+} // namespace detail
+
 /// Nearest hit along ray within (0, ray.t]: sets t, voxel, N, inside. A ray whose origin lies outside
 /// the grid finds only cells in front of it. Returns whether something was hit.
 inline bool FindNearest( const World& w, Ray& ray )
 {
 	detail::WalkResult r;
 	if (!detail::Walk( w, ray.O, ray.D, ray.t, r )) return false;
-	ray.t = r.t, ray.voxel = r.value, ray.inside = r.inside;
-	ray.N = float3( 0 );
-	if (r.axis < 3) ray.N[r.axis] = -r.sign[r.axis];
-	else ray.N = tinybvh_normalize( ray.D ) * -1.0f;  // hit at the origin: no face was crossed
-	if (r.inside && r.value == 0 && r.axis < 3) ray.N[r.axis] = -r.sign[r.axis];
+	detail::StoreHit( r, ray );
 	return true;
 }
+
+/// FindNearest for rays[0 .. count) at once, with the same results; a ray that hits nothing gets
+/// voxel 0 and inside false (so a ray hit something when voxel != 0 || inside). Rays that take
+/// similar paths (neighbouring primary rays) go fastest: with AVX2, eight rays walk side by side.
+void FindNearest( const World& w, Ray* rays, int count );
 
 /// True when a filled cell lies on the ray before tmax (origin in an empty cell: shadow rays).
 inline bool IsOccluded( const World& w, const float3& O, const float3& D, float tmax )

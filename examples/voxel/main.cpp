@@ -40,6 +40,7 @@ void Usage()
 		"  --no-nee, --no-rr   path tracing without next-event estimation / Russian roulette\n"
 		"  --sky FILE       HDR sky dome for pt (.hdr / .exr, equirectangular); default: procedural sky\n"
 		"  --no-clamp       reproject without colour-clamp rejection\n"
+		"  --no-skip        walk the flat grid cell by cell, without the empty-space distances (to measure them)\n"
 		"  --out FILE       output image, .png (gamma 2.2) or .exr (linear)            (default voxel.png)\n"
 		"  --window         open a window (needs a display); --screenshot FILE saves its last frame\n"
 		"  --quiet          no progress bar\n"
@@ -70,7 +71,7 @@ int main( int argc, char** argv )
 	Settings settings;
 	std::string scene = "viking", out = "voxel.png", camera, skyFile, screenshot;
 	int size = 0, frames = -1;
-	bool window = false, quiet = false;
+	bool window = false, quiet = false, noSkip = false;
 	for (int i = 1; i < argc; i++)
 	{
 		const std::string a = argv[i];
@@ -85,6 +86,7 @@ int main( int argc, char** argv )
 		if (a == "--no-nee") { settings.nee = false; continue; }
 		if (a == "--no-rr") { settings.russianRoulette = false; continue; }
 		if (a == "--no-clamp") { settings.colourClamp = false; continue; }
+		if (a == "--no-skip") { noSkip = true; continue; }
 		if (!takesValue()) { std::fprintf( stderr, "voxel: unknown option %s (see --help)\n", a.c_str() ); return 2; }
 		if (!v) return bad();
 		i++;
@@ -127,6 +129,7 @@ int main( int argc, char** argv )
 	std::string error;
 	tbx::Timer load;
 	if (!MakeScene( scene, (uint32_t)size, world, error )) { std::fprintf( stderr, "voxel: %s\n", error.c_str() ); return 1; }
+	world.skipEmpty = !noSkip;
 	const std::string sceneName = scene.find( '/' ) == std::string::npos ? scene : "";
 	Lighting lighting = DefaultLighting( sceneName );
 	if (!skyFile.empty())

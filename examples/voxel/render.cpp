@@ -18,9 +18,9 @@ inline float MaxOf( const float3& c ) { return std::fmax( c.x, std::fmax( c.y, c
 inline float3 Min3( const float3& a, const float3& b ) { return tinybvh::tinybvh_min( a, b ); }
 inline float3 Max3( const float3& a, const float3& b ) { return tinybvh::tinybvh_max( a, b ); }
 
-// Calls fn( x, y, thread ) for every pixel, in 16x16 tiles spread over the threads; returns the sum of
-// the ray counts the calls add to their thread's counter.
-template <class F> uint64_t ForEachPixel( int w, int h, unsigned threads, F&& fn )
+// Calls fn( x0, x1, y, rays ) for the pixels [x0, x1) of row y of every 16x16 tile, the tiles spread
+// over the threads; returns the sum of the ray counts the calls add to rays (their thread's counter).
+template <class F> uint64_t ForEachTileRow( int w, int h, unsigned threads, F&& fn )
 {
 	const int tx = ( w + kTile - 1 ) / kTile, ty = ( h + kTile - 1 ) / kTile;
 	threads = tbx::ThreadCount( threads );
@@ -29,13 +29,18 @@ template <class F> uint64_t ForEachPixel( int w, int h, unsigned threads, F&& fn
 	tbx::ParallelFor( (uint32_t)( tx * ty ), threads, [&]( uint32_t tile, unsigned t ) {
 		const int x0 = ( tile % tx ) * kTile, y0 = ( tile / tx ) * kTile;
 		uint64_t rays = 0;
-		for (int y = y0; y < std::min( y0 + kTile, h ); y++)
-			for (int x = x0; x < std::min( x0 + kTile, w ); x++) fn( x, y, rays );
+		for (int y = y0; y < std::min( y0 + kTile, h ); y++) fn( x0, std::min( x0 + kTile, w ), y, rays );
 		counters[t].rays += rays;
 	} );
 	uint64_t sum = 0;
 	for (const Counter& c : counters) sum += c.rays;
 	return sum;
+}
+
+// The same, fn( x, y, rays ) for every pixel.
+template <class F> uint64_t ForEachPixel( int w, int h, unsigned threads, F&& fn )
+{
+	return ForEachTileRow( w, h, threads, [&fn]( int x0, int x1, int y, uint64_t& rays ) { for (int x = x0; x < x1; x++) fn( x, y, rays ); } );
 }
 
 } // namespace
@@ -167,9 +172,14 @@ bool Renderer::HitsAreaLight( const Ray& ray, float& t ) const
 float3 Renderer::Trace( const Ray& primary, Sampler& s, int depth, uint64_t& rays ) const
 {
 	Ray ray( primary.O, primary.D, primary.t );
-	const bool stochastic = settings.mode != Mode::WHITTED;
 	rays++;
 	const bool hit = FindNearest( world, ray );
+	return Shade( ray, hit, s, depth, rays );
+}
+
+float3 Renderer::Shade( const Ray& ray, bool hit, Sampler& s, int depth, uint64_t& rays ) const
+{
+	const bool stochastic = settings.mode != Mode::WHITTED;
 	if (settings.mode == Mode::NORMALS) return hit ? ( ray.N + 1.0f ) * 0.5f : float3( 0 );
 	float tl;
 	if (stochastic && HitsAreaLight( ray, tl )) return lighting.area.emission;
@@ -222,13 +232,19 @@ float3 Renderer::Trace( const Ray& primary, Sampler& s, int depth, uint64_t& ray
 float3 Renderer::PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) const
 {
 	Ray ray( primary.O, primary.D, primary.t );
+	rays++;
+	const bool hit = FindNearest( world, ray );
+	return PathTraceFrom( ray, hit, s, rays );
+}
+
+float3 Renderer::PathTraceFrom( Ray ray, bool hit, Sampler& s, uint64_t& rays ) const
+{
 	float3 L( 0 ), T( 1 );
 	bool specular = true;  // the previous bounce could not have been sampled by NEE
 	const float eps = 0.01f / world.size;
 	for (int depth = 0; depth < settings.maxDepth; depth++)
 	{
-		rays++;
-		const bool hit = FindNearest( world, ray );
+		if (depth > 0) rays++, hit = FindNearest( world, ray );  // the first ray comes traced
 		float tl;
 		if (HitsAreaLight( ray, tl ))
 		{
@@ -286,12 +302,18 @@ float3 Renderer::PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) con
 }
 
 // ---- one pixel sample: jittered primary ray, then the mode's shading ---------------------------------------
-float3 Renderer::Sample( const tbx::Camera::Basis& b, const float3& eye, int x, int y, uint32_t index, float3* hitPoint, bool* hit, uint64_t& rays ) const
+float3 Renderer::PrimaryDirection( const tbx::Camera::Basis& b, int x, int y, uint32_t index, Sampler& s ) const
 {
-	Sampler s( settings.noise, blueNoise, settings.seed, x, y, index, (uint32_t)std::max( 1, settings.totalSamples ) );
+	s = Sampler( settings.noise, blueNoise, settings.seed, x, y, index, (uint32_t)std::max( 1, settings.totalSamples ) );
 	float jx = 0.5f, jy = 0.5f;
 	if (settings.mode != Mode::WHITTED && !( settings.mode == Mode::NORMALS && settings.totalSamples <= 1 )) s.Next2D( jx, jy );
-	Ray ray( eye, tbx::Camera::PixelDirection( b, x, y, settings.width, settings.height, jx, jy ) );
+	return tbx::Camera::PixelDirection( b, x, y, settings.width, settings.height, jx, jy );
+}
+
+float3 Renderer::Sample( const tbx::Camera::Basis& b, const float3& eye, int x, int y, uint32_t index, float3* hitPoint, bool* hit, uint64_t& rays ) const
+{
+	Sampler s;
+	const Ray ray( eye, PrimaryDirection( b, x, y, index, s ) );
 	if (hitPoint)
 	{
 		// what the pixel centre sees: history pixels hold what their centres saw
@@ -312,10 +334,27 @@ void Renderer::Frame( const tbx::Camera& cam )
 	if (frame == 0) std::fill( accum.begin(), accum.end(), float3( 0 ) );
 	const tbx::Camera::Basis b = cam.MakeBasis();
 	const int spp = std::max( 1, settings.spp ), first = samples;
-	raysLastFrame = ForEachPixel( w, h, settings.threads, [&]( int x, int y, uint64_t& rays ) {
-		float3 sum( 0 );
-		for (int i = 0; i < spp; i++) sum += Sample( b, cam.eye, x, y, (uint32_t)( first + i ), nullptr, nullptr, rays );
-		accum[x + (size_t)y * w] += sum;
+	raysLastFrame = ForEachTileRow( w, h, settings.threads, [&]( int x0, int x1, int y, uint64_t& rays ) {
+		// the primary rays of a tile row are traced together: neighbouring rays walk the grid side by side
+		Sampler samplers[kTile];
+		Ray primary[kTile];
+		float3 sum[kTile];
+		const int n = x1 - x0;
+		for (int j = 0; j < n; j++) sum[j] = float3( 0 );
+		for (int i = 0; i < spp; i++)
+		{
+			for (int j = 0; j < n; j++)  // field by field: a whole Ray built and copied stalls on store forwarding
+				primary[j].O = cam.eye, primary[j].D = PrimaryDirection( b, x0 + j, y, (uint32_t)( first + i ), samplers[j] ), primary[j].t = 1e30f;
+			FindNearest( world, primary, n );
+			rays += n;
+			for (int j = 0; j < n; j++)
+			{
+				Ray& r = primary[j];
+				const bool hit = r.voxel != 0 || r.inside;
+				sum[j] += settings.mode == Mode::PT ? PathTraceFrom( r, hit, samplers[j], rays ) : Shade( r, hit, samplers[j], 0, rays );
+			}
+		}
+		for (int j = 0; j < n; j++) accum[x0 + j + (size_t)y * w] += sum[j];
 	} );
 	primaryLastFrame = (uint64_t)n * spp;
 	frame++, samples += spp;

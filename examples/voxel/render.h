@@ -85,6 +85,12 @@ public:
 	float3 PathTrace( const Ray& primary, Sampler& s, uint64_t& rays ) const;
 	float3 Sky( const float3& d ) const;
 private:
+	// The same, for a ray that FindNearest has already traced (hit: what it returned).
+	float3 Shade( const Ray& ray, bool hit, Sampler& s, int depth, uint64_t& rays ) const;
+	float3 PathTraceFrom( Ray ray, bool hit, Sampler& s, uint64_t& rays ) const;
+	// The direction of a pixel sample's primary ray, jittered as the mode wants; s becomes the sampler
+	// that goes on along its path.
+	float3 PrimaryDirection( const tbx::Camera::Basis& b, int x, int y, uint32_t index, Sampler& s ) const;
 	float3 Sample( const tbx::Camera::Basis& b, const float3& eye, int x, int y, uint32_t index, float3* hitPoint, bool* hit, uint64_t& rays ) const;
 	float3 DirectArea( const float3& p, const float3& n, Sampler& s, uint64_t& rays ) const;
 	float3 DirectPoints( const float3& p, const float3& n, uint64_t& rays ) const;

@@ -24,11 +24,12 @@ inline uint32_t Hash( uint32_t v )
 }
 struct Rng
 {
+	Rng() = default;
 	explicit Rng( uint32_t seed ) : s( Hash( seed ) | 1 ) {}
 	Rng( uint32_t seed, uint32_t a, uint32_t b, uint32_t c ) : s( Hash( Hash( Hash( seed ^ a ) ^ b ) + c ) | 1 ) {}
 	uint32_t Next() { s ^= s << 13, s ^= s >> 17, s ^= s << 5; return s; }  // Marsaglia xorshift32
 	float Float() { return ( Next() >> 8 ) * ( 1.0f / 16777216.0f ); }     // [0, 1)
-	uint32_t s;
+	uint32_t s = 1;
 };
 
 enum class Noise { WHITE, STRATIFIED, BLUE };
@@ -46,6 +47,7 @@ struct BlueNoise
 /// dimension and animated per sample with the golden ratio (additive recurrence).
 struct Sampler
 {
+	Sampler() = default;
 	Sampler( Noise kind, const BlueNoise* bn, uint32_t seed, uint32_t px, uint32_t py, uint32_t index, uint32_t count )
 		: kind( bn || kind != Noise::BLUE ? kind : Noise::WHITE ), noise( bn ), rng( seed, px + ( py << 16 ), index, 0x9e3779b9u ),
 		px( px ), py( py ), index( index ), count( count ), seed( seed ) {}
@@ -77,10 +79,10 @@ struct Sampler
 		}
 		u = rng.Float(), v = rng.Float();
 	}
-	Noise kind;
-	const BlueNoise* noise;
+	Noise kind = Noise::WHITE;
+	const BlueNoise* noise = nullptr;
 	Rng rng;
-	uint32_t px, py, index, count, seed, dim = 0;
+	uint32_t px = 0, py = 0, index = 0, count = 1, seed = 0, dim = 0;
 };
 
 /// An orthonormal basis around unit n: t, b, n.

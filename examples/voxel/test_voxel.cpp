@@ -3,8 +3,10 @@
 // and thread-count independence. Small worlds and images throughout: the whole file runs in seconds.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 
@@ -30,9 +32,11 @@ World RandomWorld( uint32_t N, float density, uint32_t seed )
 	return w;
 }
 
-// The oracle: every filled cell as a box [c / N, (c + 1) / N], slab test, nearest entry in (0, tmax].
-struct BruteHit { bool hit = false; float t = 1e30f; uint32_t voxel = 0; float3 n{ 0, 0, 0 }; int ties = 0; };
-BruteHit BruteForce( const World& w, const float3& O, const float3& D, float tmax )
+// The oracle: every filled cell as a box [c / N, (c + 1) / N], slab test, nearest entry in [0, tmax].
+// edge: the nearest box is entered through an edge or corner (two slabs at once): either face's normal is right.
+struct BruteHit { bool hit = false; float t = 1e30f; uint32_t voxel = 0; float3 n{ 0, 0, 0 }; int ties = 0; bool edge = false; };
+// grow: every box grown (or, negative, shrunk) by this much on each side.
+BruteHit BruteForce( const World& w, const float3& O, const float3& D, float tmax, float grow = 0 )
 {
 	BruteHit best;
 	const uint32_t N = w.size;
@@ -41,8 +45,9 @@ BruteHit BruteForce( const World& w, const float3& O, const float3& D, float tma
 	{
 		const uint32_t v = w.cells[x + y * N + z * N * N];
 		if (!v) continue;
-		const float lo[3] = { x / (float)N, y / (float)N, z / (float)N }, hi[3] = { ( x + 1 ) / (float)N, ( y + 1 ) / (float)N, ( z + 1 ) / (float)N };
-		float tn = -1e30f, tf = 1e30f;
+		const float lo[3] = { x / (float)N - grow, y / (float)N - grow, z / (float)N - grow };
+		const float hi[3] = { ( x + 1 ) / (float)N + grow, ( y + 1 ) / (float)N + grow, ( z + 1 ) / (float)N + grow };
+		float tn = -1e30f, tf = 1e30f, second = -1e30f;  // second: the entry into the other slabs
 		int axis = 0;
 		bool miss = false;
 		for (int a = 0; a < 3; a++)
@@ -50,15 +55,18 @@ BruteHit BruteForce( const World& w, const float3& O, const float3& D, float tma
 			if (D[a] == 0) { if (O[a] < lo[a] || O[a] >= hi[a]) miss = true; continue; }
 			float t0 = ( lo[a] - O[a] ) / D[a], t1 = ( hi[a] - O[a] ) / D[a];
 			if (t0 > t1) std::swap( t0, t1 );
-			if (t0 > tn) tn = t0, axis = a;
+			if (t0 > tn) second = tn, tn = t0, axis = a;
+			else second = std::fmax( second, t0 );
 			tf = std::fmin( tf, t1 );
 		}
-		if (miss || tn > tf || tn <= 0 || tn > tmax) continue;
+		if (grow > 0) tn = std::fmax( tn, 0.0f );  // a grown box around the origin: met at once
+		// in front of the origin: entered at t >= 0 (an origin on a face enters the box at once)
+		if (miss || tn > tf || tn < 0 || tf <= 0 || tn > tmax) continue;
 		if (tn < best.t - 1e-5f) best.ties = 0;
 		if (std::fabs( tn - best.t ) <= 1e-5f) best.ties++;
 		if (tn < best.t)
 		{
-			best.hit = true, best.t = tn, best.voxel = v, best.n = float3( 0 );
+			best.hit = true, best.t = tn, best.voxel = v, best.n = float3( 0 ), best.edge = tn - second <= 1e-5f * std::fmax( 1.0f, tn );
 			best.n[axis] = D[axis] > 0 ? -1.0f : 1.0f;
 		}
 	}
@@ -176,6 +184,196 @@ TEST( VoxelDDA, InsideGlassFindsTheExit )
 	EXPECT_EQ( ray.voxel, 0u );
 	EXPECT_NEAR( ray.t, 3.5f / 8, 1e-5f );
 	EXPECT_EQ( ray.N.x, -1.0f );  // the face crossed, facing the ray
+}
+
+namespace
+{
+// Ray count: TINYBVH_TEST_RAYS (the sanitizer run sets it) when lower than the test's own.
+int TestRays( int fallback )
+{
+	const char* env = std::getenv( "TINYBVH_TEST_RAYS" );
+	const int n = env ? std::atoi( env ) : 0;
+	return n > 0 && n < fallback ? n : fallback;
+}
+
+// Adversarial rays for a grid of size N: origins outside, inside empty and inside filled cells, on
+// cell faces, edges and corners; axis-parallel directions (both signs, -0 too), directions with one
+// or two zero components, rays grazing cell edges and through lattice corners, short tmax, and a few
+// NaN / zero directions.
+std::vector<Ray> AdversarialRays( const World& w, int count, uint32_t seed )
+{
+	const uint32_t N = w.size;
+	Rng rng( seed );
+	std::vector<Ray> rays;
+	auto lattice = [&]( float scale ) { return std::floor( rng.Float() * ( N + 1 ) * scale ) / N; };  // a cell boundary
+	for (int i = 0; i < count; i++)
+	{
+		float3 O( rng.Float() * 3 - 1, rng.Float() * 3 - 1, rng.Float() * 3 - 1 ), D = RandomUnit( rng );
+		const int kind = i % 12;
+		if (kind == 1) D = float3( 0 ), D[i / 12 % 3] = i / 36 % 2 ? 1.0f : -1.0f;  // axis-parallel
+		if (kind == 2) D[i / 12 % 3] = i / 36 % 2 ? 0.0f : -0.0f;                   // one zero component
+		if (kind == 3)
+		{
+			// along a cell edge: two coordinates on boundaries, moving along the third
+			const int a = i / 12 % 3;
+			O[( a + 1 ) % 3] = lattice( 1 ), O[( a + 2 ) % 3] = lattice( 1 ), D = float3( 0 ), D[a] = rng.Float() < 0.5f ? 1.0f : -1.0f;
+		}
+		if (kind == 4)
+		{
+			// in a face plane, at an angle: grazes the faces of a layer of cells
+			const int a = i / 12 % 3;
+			O[a] = lattice( 1 ), D[a] = 0;
+		}
+		if (kind == 5)
+		{
+			// through a lattice corner, from outside or from inside
+			const float3 c( lattice( 1 ), lattice( 1 ), lattice( 1 ) );
+			D = tinybvh_normalize( c - O );
+		}
+		if (kind == 6 || kind == 7)
+		{
+			// from inside the grid (a filled cell: the glass case), with the origin on a face or in a cell
+			O = float3( rng.Float(), rng.Float(), rng.Float() );
+			if (kind == 7) O.x = lattice( 0.999f );
+		}
+		if (kind == 8) D = tinybvh_normalize( float3( 0.5f ) + float3( rng.Float(), rng.Float(), rng.Float() ) * 0.8f - 0.4f - O );  // at the grid
+		float tmax = i % 5 == 0 ? rng.Float() * 2 : 1e30f;
+		if (i % 97 == 0) D = float3( 0 );
+		if (i % 89 == 0) D.y = std::nanf( "" );
+		if (i % 83 == 0) tmax = 0;
+		rays.push_back( Ray( O, D, tmax ) );
+	}
+	return rays;
+}
+
+bool SameFloat( float a, float b ) { return std::memcmp( &a, &b, 4 ) == 0 || ( std::isnan( a ) && std::isnan( b ) ); }
+
+// The batch FindNearest against FindNearest ray by ray: bit-identical results, for batch sizes that
+// leave lanes idle. Returns the number of hits.
+int ExpectBatchMatchesSingle( const World& w, const std::vector<Ray>& rays, const char* what )
+{
+	std::vector<Ray> batch = rays;
+	for (size_t i = 0; i < batch.size(); i++) batch[i].voxel = 0xdeadbeef, batch[i].inside = true;  // must be reset
+	int hits = 0;
+	for (size_t first = 0, size = 1; first < rays.size(); first += size, size = size % 37 + 5)
+	{
+		const int n = (int)std::min( size, rays.size() - first );
+		FindNearest( w, batch.data() + first, n );
+		for (int i = (int)first; i < (int)first + n; i++)
+		{
+			Ray one = rays[i];
+			const bool hit = FindNearest( w, one );
+			const Ray& b = batch[i];
+			EXPECT_EQ( hit, b.voxel != 0 || b.inside ) << what << " ray " << i;
+			if (hit != ( b.voxel != 0 || b.inside )) return hits;
+			if (!hit) { EXPECT_EQ( b.voxel, 0u ) << what << " ray " << i; continue; }
+			hits++;
+			EXPECT_TRUE( SameFloat( one.t, b.t ) ) << what << " ray " << i << ": " << one.t << " vs " << b.t;
+			EXPECT_EQ( one.voxel, b.voxel ) << what << " ray " << i;
+			EXPECT_EQ( one.inside, b.inside ) << what << " ray " << i;
+			for (int a = 0; a < 3; a++) EXPECT_TRUE( SameFloat( one.N[a], b.N[a] ) ) << what << " ray " << i;
+		}
+	}
+	return hits;
+}
+} // namespace
+
+TEST( VoxelDDA, BatchMatchesSingleRaysOnRandomGrids )
+{
+	int hits = 0, noRay = 0;
+	for (uint32_t N : { 1u, 4u, 8u, 16u, 32u, 64u })
+		for (float density : { 0.0f, 0.002f, 0.05f, 0.5f })
+			for (bool skip : { true, false })
+			{
+				World w = RandomWorld( N, density, N * 31 + (uint32_t)( density * 1000 ) );
+				w.skipEmpty = skip;
+				const std::vector<Ray> rays = AdversarialRays( w, TestRays( 3000 ), N + 5 );
+				const std::string what = "N " + std::to_string( N ) + " density " + std::to_string( density ) + ( skip ? "" : " flat" );
+				if (density == 0) { std::vector<Ray> b = rays; FindNearest( w, b.data(), (int)b.size() ); for (const Ray& r : b) EXPECT_EQ( r.voxel, 0u ); continue; }
+				hits += ExpectBatchMatchesSingle( w, rays, what.c_str() );
+				// no direction, or a NaN: no ray, no hit (walking it would not end)
+				for (const Ray& r : rays)
+					if (( r.D.x == 0 && r.D.y == 0 && r.D.z == 0 ) || std::isnan( r.D.y ))
+					{
+						Ray one = r, batch = r;
+						EXPECT_FALSE( FindNearest( w, one ) );
+						FindNearest( w, &batch, 1 );
+						EXPECT_EQ( batch.voxel, 0u );
+						noRay++;
+					}
+			}
+	EXPECT_GT( hits, 10000 );
+	EXPECT_GT( noRay, 500 );
+}
+
+TEST( VoxelDDA, BatchMatchesSingleRaysOnViking )
+{
+	World w;
+	std::string error;
+	ASSERT_TRUE( MakeScene( "viking", 0, w, error ) ) << error;
+	// the primary rays of the default camera, in tile rows as the renderer traces them, and adversarial rays
+	const int W = 160, H = 100;
+	const tbx::Camera cam = MakeCamera( DefaultCamera( "viking", w ), (float)W / H );
+	const tbx::Camera::Basis b = cam.MakeBasis();
+	std::vector<Ray> primary;
+	for (int y = 0; y < H; y++) for (int x = 0; x < W; x++) primary.push_back( Ray( cam.eye, tbx::Camera::PixelDirection( b, x, y, W, H ) ) );
+	EXPECT_GT( ExpectBatchMatchesSingle( w, primary, "viking primary" ), W * H / 4 );
+	EXPECT_GT( ExpectBatchMatchesSingle( w, AdversarialRays( w, TestRays( 20000 ), 99 ), "viking adversarial" ), 1000 );
+	w.skipEmpty = false;
+	EXPECT_GT( ExpectBatchMatchesSingle( w, primary, "viking primary flat" ), W * H / 4 );
+}
+
+TEST( VoxelDDA, FlatAndSkippingWalksAgreeWithBruteForce )
+{
+	// the plain cell-by-cell walk (skipEmpty false) and the skipping walk, single and batched, against
+	// the brute-force loop over every voxel, on the adversarial rays that start in empty space. Rays
+	// through lattice corners and along faces touch cells without entering them, and a walk may count
+	// such a touch or not: a hit on the boxes shrunk by a hair must be found, a hit found must be on
+	// the boxes grown by a hair, and where both agree the voxel and normal must be the oracle's.
+	int compared = 0, exact = 0;
+	for (uint32_t N : { 8u, 16u })
+		for (float density : { 0.01f, 0.1f })
+		{
+			World w = RandomWorld( N, density, N + (uint32_t)( density * 100 ) );
+			const std::vector<Ray> rays = AdversarialRays( w, TestRays( 1500 ), N * 3 );
+			const float hair = 1e-4f / N;
+			for (bool skip : { true, false })
+			{
+				w.skipEmpty = skip;
+				std::vector<Ray> batch = rays;
+				FindNearest( w, batch.data(), (int)batch.size() );
+				for (size_t i = 0; i < rays.size(); i++)
+				{
+					const Ray& r = rays[i];
+					if (!( std::isfinite( r.D.y ) ) || ( r.D.x == 0 && r.D.y == 0 && r.D.z == 0 )) continue;
+					const int cx = (int)std::floor( r.O.x * N ), cy = (int)std::floor( r.O.y * N ), cz = (int)std::floor( r.O.z * N );
+					if (cx >= 0 && cy >= 0 && cz >= 0 && cx < (int)N && cy < (int)N && cz < (int)N && w.cells[cx + cy * N + cz * N * N]) continue;
+					Ray one = r;
+					const bool hit = FindNearest( w, one );
+					const BruteHit solid = BruteForce( w, r.O, r.D, r.t, -hair ), loose = BruteForce( w, r.O, r.D, r.t, hair );
+					char ray[160];  // exact (hex) floats, to replay a failure
+					std::snprintf( ray, sizeof( ray ), " O %a %a %a D %a %a %a tmax %a", r.O.x, r.O.y, r.O.z, r.D.x, r.D.y, r.D.z, r.t );
+					const std::string what = "N " + std::to_string( N ) + " ray " + std::to_string( i ) + ( skip ? "" : " flat" ) + ray;
+					compared++;
+					ASSERT_EQ( batch[i].voxel, one.voxel ) << what;
+					if (solid.hit) { ASSERT_TRUE( hit ) << what; EXPECT_LE( one.t, solid.t + 1e-3f ) << what; }
+					if (!hit) continue;
+					ASSERT_TRUE( loose.hit ) << what;
+					EXPECT_GE( one.t, loose.t - 1e-3f ) << what;
+					const BruteHit ref = BruteForce( w, r.O, r.D, r.t );
+					if (!solid.hit || solid.voxel != loose.voxel || ref.ties > 0) continue;  // a touch first, or an edge: either answer
+					exact++;
+					EXPECT_NEAR( one.t, ref.t, 1e-4f * std::fmax( 1.0f, ref.t ) ) << what;
+					EXPECT_EQ( one.voxel, ref.voxel ) << what;
+					if (ref.edge) continue;
+					EXPECT_EQ( one.N.x, ref.n.x ) << what;
+					EXPECT_EQ( one.N.y, ref.n.y ) << what;
+					EXPECT_EQ( one.N.z, ref.n.z ) << what;
+				}
+			}
+		}
+	EXPECT_GT( compared, 2000 );
+	EXPECT_GT( exact, compared / 20 );
 }
 
 // ---- loaders -----------------------------------------------------------------------------------------------

@@ -104,6 +104,7 @@ void World::Update()
 		}
 		for (size_t i = 0; i < n; i++) cellDistance[i] = grown[i] && cellDistance[i] == cap ? (uint8_t)r : cellDistance[i];
 	}
+	cellDistance.resize( n + kPad, 0 );
 	// brick distances: a brick not yet reached with a neighbour (of 26) at distance k - 1
 	std::vector<uint8_t> next = bricks;
 	for (int k = 1; k < kMaxSkip; k++)
@@ -124,6 +125,7 @@ void World::Update()
 		bricks = next;
 		if (!changed) break;
 	}
+	bricks.resize( bricks.size() + kPad, 0 );
 }
 
 // The cells of a scene; MakeScene adds the masks.

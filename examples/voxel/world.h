@@ -22,8 +22,12 @@ inline uint32_t Cell( uint32_t rgb, uint32_t material = DIFFUSE ) { return ( rgb
 /// still one flat grid of cells: the distances only let a ray jump over cells known to be empty.
 struct World : tbx::VoxelGrid
 {
+	// Both distance arrays carry kPad bytes past their last entry, so that the SIMD walk can fetch
+	// 32 bits at any entry's address (a gather) and keep its low byte.
 	std::vector<uint8_t> cellDistance;  // per cell, same order; at most CellCap()
 	std::vector<uint8_t> bricks;        // per brick (bx + by*B + bz*B*B, B = ceil(N / 8)); at most kMaxSkip
+	static constexpr size_t kPad = 3;
+	bool skipEmpty = true;  // false: the plain cell-by-cell DDA, the distances unused (to measure what they gain)
 	int blo[3] = { 0, 0, 0 }, bhi[3] = { 0, 0, 0 };  // box of the filled cells [blo, bhi), in cells; empty: all 0
 	static constexpr int kMaxSkip = 16;
 	static constexpr int kBrickShift = 3;  // bricks of 8^3 cells (4^3 measured no faster on viking)

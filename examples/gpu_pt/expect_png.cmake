@@ -1,0 +1,25 @@
+# ctest example_gpu_pt: renders 64 x 48 at 1 spp with gpu_pt and checks that the PNG was written.
+#   cmake -DGPU_PT=<gpu_pt executable> -DPNG=<file> -P expect_png.cmake
+# Exit code 77 of gpu_pt (no OpenCL device) prints "skipped: no OpenCL device", which the test's
+# SKIP_REGULAR_EXPRESSION turns into a skip (cmake -P cannot exit with a code of its choice).
+cmake_minimum_required(VERSION 3.16)
+if(NOT DEFINED GPU_PT OR NOT DEFINED PNG)
+  message(FATAL_ERROR "usage: cmake -DGPU_PT=<gpu_pt> -DPNG=<file> -P expect_png.cmake")
+endif()
+file(REMOVE "${PNG}")
+execute_process(COMMAND "${GPU_PT}" --width 64 --height 48 --spp 1 --out "${PNG}" RESULT_VARIABLE _rc)
+if(_rc EQUAL 77)
+  message("skipped: no OpenCL device")
+  return()
+endif()
+if(NOT _rc EQUAL 0)
+  message(FATAL_ERROR "gpu_pt failed with exit code ${_rc}")
+endif()
+if(NOT EXISTS "${PNG}")
+  message(FATAL_ERROR "gpu_pt did not write ${PNG}")
+endif()
+file(SIZE "${PNG}" _size)
+if(_size LESS 64)
+  message(FATAL_ERROR "${PNG} is only ${_size} bytes")
+endif()
+message("wrote ${PNG} (${_size} bytes)")
