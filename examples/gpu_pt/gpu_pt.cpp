@@ -110,9 +110,11 @@ struct Launcher
 int main( int argc, char** argv )
 {
 	Options opt;
+	const char* usage = "usage: gpu_pt [scene.obj] [--width W] [--height H] [--spp N] [--depth N] [--blas cwbvh|bvh_gpu|bvh4_gpu] [--out file.png]\n";
+	for (int i = 1; i < argc; i++) if (!strcmp( argv[i], "--help" ) || !strcmp( argv[i], "-h" )) { std::printf( "%s", usage ); return 0; }
 	if (!ParseArgs( argc, argv, opt ))
 	{
-		std::fprintf( stderr, "usage: gpu_pt [scene.obj] [--width W] [--height H] [--spp N] [--depth N] [--blas cwbvh|bvh_gpu|bvh4_gpu] [--out file.png]\n" );
+		std::fprintf( stderr, "%s", usage );
 		return 2;
 	}
 	// the scene: a BLAS in a GPU layout, built on the CPU
