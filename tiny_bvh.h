@@ -40,11 +40,12 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [build.sweep]   full-sweep SAH over sorted centroids (the quality baseline)
     [build.sbvh]    BuildHQ: spatial splits (SBVH, Stich et al. 2009)
     [refit]         Refit: bottom-up bounds update
-    [optimize]      BVH_Verbose, Optimize (reinsertion, Bittner et al. 2013), leaf operations
+    [optimize]      BVH_Verbose, Optimize (reinsertion, Bittner et al. 2013; treelets, Karras, Aila 2013), leaf operations
     [convert.wide]  MBVH collapse and the CPU wide layouts' converters
     [convert.gpu]   converters into the GPU layouts (conservative quantisation); BVH8_CWBVH Save / Load
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
-    [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit
+    [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit (also
+                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH)
     [trav.packet]   BVH::Intersect256Rays
     [trav.soa]      BVH_SoA::Intersect / IsOccluded
     [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
@@ -65,8 +66,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
                             which bin this finely: there binning costs per primitive, not per bin, so
                             32 bins are nearly free and buy 1.5-5.5% SAH on the shared scenes. Set it
                             to BVHBINS to turn it off; TINYBVH_TOP_BINS_ABOVE moves the threshold.
-    HQBVHBINS        8      bins of the spatial-split builder (default for BVH::hqbvhbins); its object
-                            splits bin like Build (TINYBVH_TOP_BINS above TINYBVH_TOP_BINS_ABOVE)
+    HQBVHBINS        8      spatial-split bins of BuildHQ (default for BVH::hqbvhbins); its object
+                            splits are exact (full sweep), not binned
     INST_IDX_BITS    32     ABI. 32: Intersection has a separate 'inst' field. Less: the instance index
                             sits in the top INST_IDX_BITS bits of 'prim'. Checked: a unit built
                             with another value than the implementation fails to link ([layout.tlas]).
@@ -139,7 +140,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVHBase::LastError()             the message of the last failure of this object ("" if none)
     BVH::EPOCost()                   end-point overlap metric (Aila, Karras, Laine 2013)
     BVH::Refit()                     new boxes after the vertices moved (see "Animated geometry")
-    BVH::Optimize(rounds, extreme)   reinsertion optimiser (Bittner et al. 2013), then CombineLeafs
+    BVH::Optimize(rounds, extreme)   reinsertion + treelet restructuring optimiser, then CombineLeafs
     BVH::CombineLeafs(maxPrims)  SplitLeafs(maxPrims)  Compact()   leaf operations; repack depth first
     BVH_Verbose::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Optimize /
         SAHCost / Validate; member bvh; back with BVH::ConvertFrom(verbose)
@@ -148,10 +149,11 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
 ==== Animated geometry: refit or rebuild ============================================================
 
     Refit() keeps the tree and recomputes every box from the current vertices (same triangles, same
-    order) in one pass over the nodes: about 1.4 ms for the 125k triangles of samurai_monastry on one
-    core, bound by the ~10 MB of vertices, nodes and indices it streams. The tree still groups the
+    order) in one pass over the nodes: about 1 ms for the 125k triangles of samurai_monastry on one
+    core, bound by the ~14 MB of vertices, nodes and indices it streams. The tree still groups the
     triangles that were close at build time, so quality decays as they drift apart: refit for motion
-    that keeps neighbourhoods (skinning, waves, cloth), rebuild (Build reuses the buffers) after large
+    that keeps neighbourhoods (skinning, waves, cloth), rebuild (Build reuses the buffers; from the
+    second build on, a BVH also keeps its 64 bytes per primitive of build scratch) after large
     or topological changes, or when SAHCost() has grown well beyond that of a fresh build. BuildHQ
     trees (clipped leaves) and TLASes are rebuilt, never refitted (Refit refuses them).
 
@@ -588,7 +590,7 @@ public:
 	void BuildAVX( const bvhvec4slice& vertices, const uint32_t* indices, uint32_t primCount );
 #endif
 	/// SBVH (Stich, Friedrich, Dietrich 2009, "Spatial Splits in Bounding Volume Hierarchies"),
-	/// [build.sbvh]: object and spatial splits with hqbvhbins bins, reference unsplitting, at most
+	/// [build.sbvh]: exact object splits, spatial splits with hqbvhbins bins, reference unsplitting, at most
 	/// (1 + hqSlack) x primitives references. A triangle may sit in several leaves (idxCount can exceed
 	/// triCount; leaf boxes bound the clipped parts), so the tree is not refittable (refittable = false).
 	void BuildHQ( const bvhvec4* vertices, uint32_t primCount );
@@ -627,9 +629,10 @@ public:
 	/// is not parent-before-child (only hand-edited trees: call Compact first). Unusable primitives
 	/// (NaN vertices) keep their place but add nothing to the boxes; it then returns false: rebuild.
 	bool Refit();
-	/// Insertion-based optimisation (Bittner, Hapala, Havran 2013) through a BVH_Verbose and back,
-	/// then CombineLeafs(); the result replaces the tree only if its SAHCost() is lower. See
-	/// BVH_Verbose::Optimize for the arguments. samurai_monastry: SAH 31.6 -> 25.7 in ~0.2 s.
+	/// Reinsertion (Bittner, Hapala, Havran 2013) alternating with treelet restructuring (Karras,
+	/// Aila 2013) through a BVH_Verbose and back, then CombineLeafs(); the result replaces the tree
+	/// only if its SAHCost() is lower. See BVH_Verbose::Optimize for the arguments. Single-threaded.
+	/// samurai_monastry: SAH 31.59 -> 25.58 (-19.0%) in ~0.3 s; BuildHQ's 25.92 -> 24.17 in ~0.5 s.
 	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
 	/// Collapses every subtree that costs no less (SAH) than one leaf of at most maxPrims primitives.
 	bool CombineLeafs( uint32_t maxPrims = 16 );
@@ -657,7 +660,7 @@ public:
 	Fragment* fragment = nullptr;            // per-primitive boxes from the last build
 	uint32_t usedNodes = 0;                  // node slots in use (node 1 counts; see above)
 	uint32_t allocatedNodes = 0;
-	uint32_t hqbvhbins = HQBVHBINS;          // bins for BuildHQ (2..128)
+	uint32_t hqbvhbins = HQBVHBINS;          // spatial-split bins for BuildHQ (2..128; object splits are exact)
 	bool hqHalfBins = false;                 // BuildHQ: odd levels use hqbvhbins + 1 bins ("half bin counts")
 	float hqSlack = 0.5f;                    // BuildHQ: spatial splits add at most hqSlack x primitives references (0..4)
 	bool useFullSweep = false;               // Build: exact full-sweep SAH over sorted centroids ([build.sweep])
@@ -674,7 +677,9 @@ private:
 	friend struct detail::Builder;
 	friend struct detail::Maintenance;
 	uint32_t allocatedPrims = 0;             // capacity of primIdx / fragment
-	BVHNode* scratchNode = nullptr;          // build-time node slots (2 per primitive); freed after the build
+	BVHNode* scratchNode = nullptr;          // build-time node slots (2 per primitive); kept from the 2nd build on
+	size_t scratchSlots = 0;                 // capacity of scratchNode
+	uint32_t rebuilds = 0;                   // builds of this object (see Builder::Finish)
 	void Release();
 	void CopyFrom( const BVH& other );
 	void CopySettings( const BVH& other );
@@ -812,12 +817,14 @@ public:
 	int32_t Intersect( Ray& ray ) const;
 	bool IsOccluded( const Ray& ray ) const;
 	/// Insertion-based optimisation (Bittner, Hapala, Havran 2013, "Fast Insertion-Based
-	/// Optimization of Bounding Volume Hierarchies"): each round removes the interior nodes with the
-	/// worst area inefficiency and reinserts their two subtrees where a branch-and-bound search finds
-	/// the lowest SAH. A move that would raise the SAH is undone, so SAHCost() never rises. Runs at
-	/// most 'iterations' rounds (10% of the interior nodes each) and stops once a round gains less than
-	/// 0.01%. extreme: 25% per round, and every such node (and its children) is also moved as a whole:
-	/// a little lower SAH, about 6x the time. progress, when set, is called after every round.
+	/// Optimization of Bounding Volume Hierarchies"): each round first restructures every treelet of
+	/// 7 leaves whose area sum a better topology lowers (Karras, Aila 2013, bottom-up), then removes
+	/// the 15% of interior nodes with the worst area inefficiency and reinserts their two subtrees
+	/// where a branch-and-bound search finds the lowest SAH. A change that would raise the SAH is not
+	/// made (or undone), so SAHCost() never rises; depth stays within TINYBVH_MAX_DEPTH; the result is
+	/// deterministic. Runs at most 'iterations' rounds and stops once a round gains less than 0.01%.
+	/// extreme: 25% per round, and every such node (and its children) is also moved as a whole: a
+	/// little lower SAH, 2-3x the time. progress, when set, is called after every round.
 	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
 	float SAHCost( uint32_t nodeIdx = 0 ) const;  // as BVH::SAHCost
 	/// Parent links, child boxes inside parents, leaf ranges in primIdx, depth. False with a reason.
@@ -1453,7 +1460,7 @@ void BVHBase::Fail( const char* message ) const
 void BVH::Release()
 {
 	Free( bvhNode ), Free( primIdx ), Free( fragment ), Free( scratchNode );
-	bvhNode = nullptr, primIdx = nullptr, fragment = nullptr, scratchNode = nullptr;
+	bvhNode = nullptr, primIdx = nullptr, fragment = nullptr, scratchNode = nullptr, scratchSlots = 0;
 	allocatedNodes = allocatedPrims = usedNodes = idxCount = triCount = 0;
 }
 
@@ -1522,9 +1529,9 @@ BVH& BVH::operator=( BVH&& other ) noexcept
 	Release();
 	CopySettings( other );
 	bvhNode = other.bvhNode, primIdx = other.primIdx, fragment = other.fragment;
-	scratchNode = other.scratchNode, usedNodes = other.usedNodes;
+	scratchNode = other.scratchNode, scratchSlots = other.scratchSlots, rebuilds = other.rebuilds, usedNodes = other.usedNodes;
 	allocatedNodes = other.allocatedNodes, allocatedPrims = other.allocatedPrims;
-	other.bvhNode = nullptr, other.primIdx = nullptr, other.fragment = nullptr, other.scratchNode = nullptr;
+	other.bvhNode = nullptr, other.primIdx = nullptr, other.fragment = nullptr, other.scratchNode = nullptr, other.scratchSlots = 0;
 	other.allocatedNodes = other.allocatedPrims = other.usedNodes = other.idxCount = other.triCount = 0;
 	return *this;
 }
@@ -1532,8 +1539,9 @@ BVH& BVH::operator=( BVH&& other ) noexcept
 namespace detail {
 
 // ==== [impl.parallel] ==============================================================================
-// Fork/join on plain std::threads: every thread started here is joined before the call returns, so
-// no build leaves a thread behind. If a thread cannot be started, its share runs on the caller.
+// Fork/join on plain std::threads: every thread started here is joined before the call (or, with a
+// Team, the build) returns, so no build leaves a thread behind. If a thread cannot be started, its
+// share runs on the caller.
 
 inline uint32_t BuildThreads( uint32_t requested, uint32_t work )
 {
@@ -1542,9 +1550,92 @@ inline uint32_t BuildThreads( uint32_t requested, uint32_t work )
 	return n < 1 ? 1 : ( n > 64 ? 64 : n );
 }
 
+// A build's helper threads, started once for the whole build and spinning between its parallel
+// phases. A thread started per Fork, or one that sleeps between phases, costs a wake-up at every
+// Fork: up to a millisecond on a virtual machine, where BuildAVX with 2 threads forks 7 times in
+// ~25 ms. While a Team lives, Fork on its thread hands jobs of its size to it; its threads are
+// joined when it goes out of scope, before the build returns.
+class Team
+{
+public:
+	explicit Team( uint32_t threads ) : size( threads > 64 ? 64 : threads )
+	{
+		if (size <= 1) return;
+		for (uint32_t i = 1; i < size; i++)
+		{
+#if defined( __cpp_exceptions ) || defined( _CPPUNWIND )
+			try { pool[i] = std::thread( Worker, this, i ), started[i] = true; }
+			catch (...) { started[i] = false; }
+#else
+			pool[i] = std::thread( Worker, this, i ), started[i] = true;
+#endif
+		}
+		outer = Current(), Current() = this;
+	}
+	~Team()
+	{
+		if (size <= 1) return;
+		Current() = outer;
+		quit.store( true, std::memory_order_release );
+		for (uint32_t i = 1; i < size; i++) if (started[i]) pool[i].join();
+	}
+	Team( const Team& ) = delete;
+	Team& operator=( const Team& ) = delete;
+	static Team*& Current() { static thread_local Team* team = nullptr; return team; }
+	// Runs job( 0 .. threads - 1 ) on the team; false (nothing ran) when the size differs or the
+	// team is busy (a Fork inside a job).
+	template <class F> bool Run( uint32_t threads, F& job )
+	{
+		if (threads != size || busy) return false;
+		busy = true;
+		call = []( void* f, uint32_t i ) { ( *(F*)f )( i ); }, context = (void*)&job;
+		uint32_t count = 0;
+		for (uint32_t i = 1; i < size; i++) count += started[i] ? 1 : 0;
+		pending.store( count, std::memory_order_relaxed );
+		generation.fetch_add( 1, std::memory_order_release );
+		job( 0u );
+		for (uint32_t i = 1; i < size; i++) if (!started[i]) job( i );
+		for (uint32_t spins = 0; pending.load( std::memory_order_acquire ) != 0; spins++) Wait( spins );
+		busy = false;
+		return true;
+	}
+private:
+	static void Wait( uint32_t spins )
+	{
+#if TINYBVH_SSE
+		if (spins < 4096) { _mm_pause(); return; }
+#endif
+		(void)spins;
+		std::this_thread::yield();  // stays runnable: no wake-up to wait for
+	}
+	static void Worker( Team* team, uint32_t index )
+	{
+		uint32_t seen = 0;
+		while (true)
+		{
+			uint32_t g, spins = 0;
+			while (( g = team->generation.load( std::memory_order_acquire ) ) == seen && !team->quit.load( std::memory_order_acquire )) Wait( spins++ );
+			if (g == seen) return;  // quit
+			seen = g;
+			team->call( team->context, index );
+			team->pending.fetch_sub( 1, std::memory_order_release );
+		}
+	}
+	uint32_t size;
+	std::thread pool[64];
+	bool started[64] = {};
+	bool busy = false;
+	Team* outer = nullptr;  // the team this thread had before (nested builds)
+	void ( *call )( void*, uint32_t ) = nullptr;
+	void* context = nullptr;
+	std::atomic<uint32_t> generation{ 0 }, pending{ 0 };
+	std::atomic<bool> quit{ false };
+};
+
 template <class F> void Fork( uint32_t threads, F&& job )  // job( threadIndex ), indices 0..threads-1
 {
 	if (threads <= 1) { job( 0u ); return; }
+	if (Team* team = Team::Current()) if (team->Run( threads, job )) return;
 	std::thread pool[64];
 	bool started[64] = {};
 	for (uint32_t i = 1; i < threads; i++)
@@ -1762,7 +1853,7 @@ struct Builder
 	SpatialState* spatial = nullptr;    // BuildHQ ([build.sbvh])
 	uint32_t capacity = 0;              // BuildHQ: reference slots of the root (0: n)
 	template <uint32_t BINS> Split SplitAVX( const Task& t, const BVH::BVHNode& node, bool mayFork ) const;
-	uint32_t PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent ) const;
+	uint32_t PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent, bool mayFork ) const;
 	bool SweepSplitNode( const Task& t, Task& left, Task& right ) const;
 	bool SpatialSplitNode( const Task& t, Task& left, Task& right, bool mayFork ) const;
 	static bool PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t threads, Box4& rootCent, BVH::Fragment*& rec );
@@ -1949,7 +2040,7 @@ struct Builder
 			s.axis = LongestAxis( t.cent ), s.median = true;
 		Box4 lbox, rbox;
 		left.cent = Box4(), right.cent = Box4();
-		const uint32_t leftCount = avx ? PartitionRecords( t, s, lbox, rbox, left.cent, right.cent ) : Partition( t, s, lbox, rbox, left.cent, right.cent );
+		const uint32_t leftCount = avx ? PartitionRecords( t, s, lbox, rbox, left.cent, right.cent, mayFork ) : Partition( t, s, lbox, rbox, left.cent, right.cent );
 		if (leftCount == 0 || leftCount == t.count) return Leaf( t );  // cannot happen; stay safe
 		const uint32_t pair = 2 * ( t.first + leftCount );
 		BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
@@ -1970,18 +2061,24 @@ struct Builder
 		d.cent.bmin = s.cent.bmin, d.cent.bmax = s.cent.bmax;
 	}
 
-	void BuildSubtree( const Task& root ) const
+	// Builds the subtree of root on this thread; returns its interior node count (the pack needs it).
+	uint32_t BuildSubtree( const Task& root ) const
 	{
 		Task stack[TINYBVH_MAX_DEPTH + 2];
-		uint32_t sp = 0;
+		uint32_t sp = 0, interior = 0;
 		stack[sp++] = root;
 		while (sp > 0)
 		{
 			Task t;
 			CopyTask( t, stack[--sp] );
-			if (SplitNode( t, stack[sp + 1], stack[sp] )) sp += 2;  // children written in place (no copies), left on top
+			if (SplitNode( t, stack[sp + 1], stack[sp] )) sp += 2, interior++;  // children written in place (no copies), left on top
 		}
+		return interior;
 	}
+
+	// A subtree that one thread built whole: its root slot and interior node count.
+	struct Whole { uint32_t node, interior; };
+	enum { MAX_WHOLE = 4096 };
 
 	void Run( const Box4& rootCent, uint32_t n )
 	{
@@ -1990,6 +2087,9 @@ struct Builder
 		Task rootTask;
 		rootTask.node = 0, rootTask.first = 0, rootTask.count = n, rootTask.depth = 0, rootTask.cent = rootCent;
 		rootTask.limit = capacity ? capacity : n;
+		Whole whole[MAX_WHOLE];
+		uint32_t wholeCount = 0;
+		bool wholeKnown = false;  // every subtree built whole is in whole[]: the pack can go parallel
 		if (threads <= 1) BuildSubtree( rootTask );
 		else
 		{
@@ -2006,6 +2106,10 @@ struct Builder
 				const Task t = tasks[best];
 				tasks[best] = tasks[--taskCount];
 				return t;
+			};
+			wholeKnown = true;
+			auto built = [&]( uint32_t node, uint32_t interior ) {  // under the lock
+				if (wholeCount < MAX_WHOLE) whole[wholeCount++] = { node, interior }; else wholeKnown = false;
 			};
 			tasks[taskCount++] = rootTask;
 			while (taskCount > 0 && taskCount < threads)
@@ -2026,29 +2130,77 @@ struct Builder
 					busy++;
 					guard.unlock();
 					bool split = false;
+					uint32_t interior = 0;
 					if (t.count > bigNode) split = SplitNode( t, l, r );  // false: it became a leaf
-					else BuildSubtree( t );
+					else interior = BuildSubtree( t );
 					guard.lock();
-					if (split && taskCount + 2 <= MAX_TASKS) tasks[taskCount++] = l, tasks[taskCount++] = r;
-					else if (split) guard.unlock(), BuildSubtree( l ), BuildSubtree( r ), guard.lock();
+					if (t.count <= bigNode) built( t.node, interior );
+					else if (split && taskCount + 2 <= MAX_TASKS) tasks[taskCount++] = l, tasks[taskCount++] = r;
+					else if (split)
+					{
+						guard.unlock();
+						const uint32_t il = BuildSubtree( l ), ir = BuildSubtree( r );
+						guard.lock();
+						built( l.node, il ), built( r.node, ir );
+					}
 					busy--;
 					wake.notify_all();
 				}
 			} );
 		}
-		// Pack: depth-first, sibling pairs together, node 1 left unused (pairs on cache lines).
+		Pack( whole, wholeKnown ? wholeCount : 0 );
+	}
+
+	// Depth-first, sibling pairs together, node 1 left unused (pairs on cache lines). A serial walk
+	// over the top of the tree reserves for each subtree in whole[] the 2 x interior slots its pack
+	// will take, as the one serial walk would; then the threads pack those subtrees in parallel.
+	void Pack( Whole* whole, uint32_t wholeCount ) const
+	{
+		struct Job { uint32_t place, used; };  // a subtree built whole: where its root is, its first pair
+		auto packSubtree = [&]( uint32_t at, uint32_t used, Job* jobs, uint32_t& jobCount ) {
+			BVH::BVHNode* out = bvh.bvhNode;
+			uint32_t stack[TINYBVH_MAX_DEPTH + 2][2], sp = 0;  // (place, source slot)
+			if (!out[at].isLeaf()) stack[sp][0] = at, stack[sp++][1] = ~0u;
+			while (sp > 0)
+			{
+				--sp;
+				const uint32_t place = stack[sp][0], from = stack[sp][1];
+				if (jobs && from != ~0u)
+				{
+					const Whole key{ from, 0 };
+					const Whole* w = std::lower_bound( whole, whole + wholeCount, key, []( const Whole& a, const Whole& b ) { return a.node < b.node; } );
+					if (w != whole + wholeCount && w->node == from)
+					{
+						if (w->interior) jobs[jobCount++] = { place, used };
+						used += 2 * w->interior;
+						continue;
+					}
+				}
+				BVH::BVHNode& parent = out[place];
+				const uint32_t src = parent.leftFirst, dst = used;
+				used += 2;
+				out[dst] = slot[src], out[dst + 1] = slot[src + 1], parent.leftFirst = dst;
+				if (!out[dst + 1].isLeaf()) stack[sp][0] = dst + 1, stack[sp++][1] = src + 1;
+				if (!out[dst].isLeaf()) stack[sp][0] = dst, stack[sp++][1] = src;
+			}
+			return used;
+		};
 		BVH::BVHNode* out = bvh.bvhNode;
 		out[0] = slot[0];
-		uint32_t used = 2, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
-		if (!out[0].isLeaf()) stack[sp++] = 0;
-		while (sp > 0)
+		uint32_t used = 2;
+		uint32_t none = 0;
+		if (wholeCount == 0 || out[0].isLeaf()) used = packSubtree( 0, 2, nullptr, none );
+		else
 		{
-			BVH::BVHNode& parent = out[stack[--sp]];
-			const uint32_t src = parent.leftFirst, dst = used;
-			used += 2;
-			out[dst] = slot[src], out[dst + 1] = slot[src + 1], parent.leftFirst = dst;
-			if (!out[dst + 1].isLeaf()) stack[sp++] = dst + 1;
-			if (!out[dst].isLeaf()) stack[sp++] = dst;
+			std::sort( whole, whole + wholeCount, []( const Whole& a, const Whole& b ) { return a.node < b.node; } );
+			Job jobs[MAX_WHOLE];
+			uint32_t jobCount = 0;
+			used = packSubtree( 0, 2, jobs, jobCount );
+			std::atomic<uint32_t> next{ 0 };
+			Fork( threads, [&]( uint32_t ) {
+				uint32_t unused = 0;
+				for (uint32_t j; ( j = next.fetch_add( 1 ) ) < jobCount;) packSubtree( jobs[j].place, jobs[j].used, nullptr, unused );
+			} );
 		}
 		bvh.usedNodes = out[0].isLeaf() ? 1 : used;
 	}
@@ -2096,20 +2248,30 @@ struct Builder
 		root.aabbMin = bvh.aabbMin, root.aabbMax = bvh.aabbMax, root.leftFirst = 0, root.triCount = 0;
 		bvh.usedNodes = 1;
 		if (bvh.idxCount == 0) return false;  // empty tree: the root is an empty leaf-less node; rays miss
-		bvh.scratchNode = (BVH::BVHNode*)bvh.Allocate( 2 * ( (size_t)bvh.idxCount + capacity - in.primCount ) * sizeof( BVH::BVHNode ) );
+		const size_t slots = 2 * ( (size_t)bvh.idxCount + capacity - in.primCount );
+		if (!bvh.scratchNode || slots > bvh.scratchSlots)
+		{
+			bvh.Free( bvh.scratchNode );
+			bvh.scratchNode = (BVH::BVHNode*)bvh.Allocate( slots * sizeof( BVH::BVHNode ) );
+			bvh.scratchSlots = bvh.scratchNode ? slots : 0;
+		}
 		if (!bvh.scratchNode) { bvh.idxCount = 0; return false; }
 		return true;
 	}
 
+	// The first build of a BVH frees its scratch slots; from the second on, the BVH keeps them for the
+	// next build (rebuilt every frame, it would otherwise pay fresh pages, ~5% of a build, each time).
 	static void Finish( BVH& bvh )
 	{
+		if (bvh.rebuilds++ > 0) return;
 		bvh.Free( bvh.scratchNode );
-		bvh.scratchNode = nullptr;
+		bvh.scratchNode = nullptr, bvh.scratchSlots = 0;
 	}
 
 	static void Build( BVH& bvh, const BuildInput& in, bool quick )
 	{
 		if (bvh.useFullSweep && !quick) { BuildSweep( bvh, in ); return; }
+		const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
 		uint32_t threads;
 		Box4 rootCent;
 		if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
@@ -2349,10 +2511,11 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 #endif
 }
 
-// Partition of the records themselves (Hoare: swaps only misplaced pairs). The same split test as
-// Partition, so the same primitives go left; only their order inside a child can differ.
-inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent ) const
+// Partition of the records themselves, with Partition's split test (the same primitives go left;
+// only their order inside a child can differ). Big nodes at the top (mayFork) use all threads.
+inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& lbox, Box4& rbox, Box4& lcent, Box4& rcent, bool mayFork ) const
 {
+	(void)mayFork;  // (only the AVX2 path forks)
 	// Out of place, from this depth's buffer into the other one, without branches: every record is
 	// written at both ends and only one end advances. The source stays intact, so a node that ends up
 	// a leaf after all still finds its records where its depth says.
@@ -2377,18 +2540,47 @@ inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& 
 		{
 			const __m256 keep = _mm256_castsi256_ps( _mm256_setr_epi32( -1, -1, -1, 0, -1, -1, -1, 0 ) );
 			const __m256 flipMin = _mm256_setr_ps( -0.0f, -0.0f, -0.0f, 0, 0, 0, 0, 0 ), empty = _mm256_set1_ps( -1e30f );
-			__m256 lc = empty, rc = empty;
-			for (uint32_t i = 0; i < t.count; i++)
+			auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[a] + f.bmax[a], s.smin, s.scale, s.bins ) < s.bin ? 1u : 0u; };
+			// Records [i0, i1) to lefts from l up and rights from r down. 'exact': no record is written
+			// outside its own place (the parallel case: the slots beyond belong to another thread).
+			auto part = [&]( uint32_t i0, uint32_t i1, uint32_t l, uint32_t r, __m256& lc, __m256& rc, bool exact ) {
+				lc = rc = empty;
+				for (uint32_t i = i0; i < i1; i++)
+				{
+					const BVH::Fragment& f = src[i];
+					const uint32_t left = goesLeft( f );
+					const __m256 v = _mm256_and_ps( _mm256_loadu_ps( &f.bmin.x ), keep );
+					const __m256 c = _mm256_add_ps( v, _mm256_permute2f128_ps( v, v, 1 ) );  // the sum in both halves
+					const __m256 vc = _mm256_xor_ps( c, flipMin );
+					const __m256 mask = _mm256_castsi256_ps( _mm256_set1_epi32( -(int)left ) );
+					lc = _mm256_max_ps( lc, _mm256_blendv_ps( empty, vc, mask ) ), rc = _mm256_max_ps( rc, _mm256_blendv_ps( vc, empty, mask ) );
+					if (exact) rec[left ? l : r] = f; else rec[l] = f, rec[r] = f;
+					l += left, r -= 1 - left;
+				}
+				return l;
+			};
+			const uint32_t forkThreads = ( mayFork && t.count >= 65536 && threads > 1 ) ? threads : 1;
+			__m256 lc, rc;
+			if (forkThreads == 1) l = part( 0, t.count, 0, t.count - 1, lc, rc, false );
+			else
 			{
-				const BVH::Fragment& f = src[i];
-				const uint32_t left = BinOf( f.bmin[a] + f.bmax[a], s.smin, s.scale, s.bins ) < s.bin ? 1 : 0;
-				const __m256 v = _mm256_and_ps( _mm256_loadu_ps( &f.bmin.x ), keep );
-				const __m256 c = _mm256_add_ps( v, _mm256_permute2f128_ps( v, v, 1 ) );  // the sum in both halves
-				const __m256 vc = _mm256_xor_ps( c, flipMin );
-				const __m256 mask = _mm256_castsi256_ps( _mm256_set1_epi32( -(int)left ) );
-				lc = _mm256_max_ps( lc, _mm256_blendv_ps( empty, vc, mask ) ), rc = _mm256_max_ps( rc, _mm256_blendv_ps( vc, empty, mask ) );
-				rec[l] = f, rec[r] = f;
-				l += left, r -= 1 - left;
+				// The nodes at the top, on all threads: count each chunk's lefts, then partition every chunk
+				// into its own part of both ends. Same order as one pass: lefts up, rights down.
+				uint32_t chunk[65], lefts[64];
+				__m256 lcs[64], rcs[64];
+				for (uint32_t ti = 0; ti <= forkThreads; ti++) chunk[ti] = (uint32_t)( (uint64_t)t.count * ti / forkThreads );
+				Fork( forkThreads, [&]( uint32_t ti ) {
+					uint32_t k = 0;
+					for (uint32_t i = chunk[ti]; i < chunk[ti + 1]; i++) k += goesLeft( src[i] );
+					lefts[ti] = k;
+				} );
+				Fork( forkThreads, [&]( uint32_t ti ) {
+					uint32_t lBefore = 0, rBefore = 0;
+					for (uint32_t k = 0; k < ti; k++) lBefore += lefts[k], rBefore += chunk[k + 1] - chunk[k] - lefts[k];
+					part( chunk[ti], chunk[ti + 1], lBefore, t.count - 1 - rBefore, lcs[ti], rcs[ti], true );
+				} );
+				lc = rc = empty, l = 0;
+				for (uint32_t ti = 0; ti < forkThreads; ti++) lc = _mm256_max_ps( lc, lcs[ti] ), rc = _mm256_max_ps( rc, rcs[ti] ), l += lefts[ti];
 			}
 			lbox = s.lbox, rbox = s.rbox, lcent = AVXBins<4>::ToBox4( lc ), rcent = AVXBins<4>::ToBox4( rc );
 			return l;
@@ -2494,6 +2686,7 @@ inline bool Builder::AlignedVertices( BVH& bvh, const bvhvec4slice& v, const cha
 inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 {
 	if (!AlignedVertices( bvh, in.verts, "BVH::BuildAVX" )) return;
+	const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
 	uint32_t threads;
 	Box4 rootCent;
 	BVH::Fragment* rec = nullptr;
@@ -2549,6 +2742,93 @@ inline uint64_t SweepKey( const BVH::Fragment& f, int a, uint32_t prim )
 	return ( (uint64_t)u << 32 ) | prim;
 }
 
+// The node-level pieces of a full sweep over centroid-sorted lists, shared with BuildHQ ([build.sbvh],
+// whose lists hold reference ids into its reference array instead of primitive indices). frag: the
+// records the list values index; ord[a]: a node's values sorted on axis a.
+
+// Lowers bestCost to the cost of the best split between neighbours of the three lists, and sets its
+// axis and left count (untouched when no split beats bestCost). rightArea: count floats of scratch.
+inline void SweepSortedLists( const BVH::Fragment* frag, const uint32_t* const ord[3], uint32_t count, const f4& inv, float area,
+	float ctrav, float cint, float* rightArea, float& bestCost, int& bestAxis, uint32_t& bestPos )
+{
+	auto grow = [&]( Box4& b, uint32_t p ) { b.Grow( f4_load3( &frag[p].bmin.x ), f4_load3( &frag[p].bmax.x ) ); };
+	for (int a = 0; a < 3; a++)
+	{
+		const uint32_t* o = ord[a];
+		Box4 acc;
+		for (uint32_t i = count - 1; i > 0; i--) grow( acc, o[i] ), rightArea[i] = acc.RelativeHalfArea( inv );
+		acc = Box4();
+		for (uint32_t i = 1; i < count; i++)
+		{
+			grow( acc, o[i - 1] );
+			const float cost = ctrav * area + cint * ( acc.RelativeHalfArea( inv ) * (float)i + rightArea[i] * (float)( count - i ) );
+			if (cost < bestCost) bestCost = cost, bestAxis = a, bestPos = i;
+		}
+	}
+}
+
+// Depth limit: the axis of the widest centroid spread (the caller splits its list at the median).
+inline int WidestSortedAxis( const BVH::Fragment* frag, const uint32_t* const ord[3], uint32_t count )
+{
+	float widest = -1;
+	int axis = 0;
+	for (int a = 0; a < 3; a++)
+	{
+		const BVH::Fragment &lo = frag[ord[a][0]], &hi = frag[ord[a][count - 1]];
+		const float spread = ( hi.bmin[a] + hi.bmax[a] ) - ( lo.bmin[a] + lo.bmax[a] );
+		if (spread > widest) widest = spread, axis = a;
+	}
+	return axis;
+}
+
+// Boxes of the first pos and the remaining records of a sorted list; sumL / sumR: the sums of their
+// relative half areas (BuildHQ shares its reference budget by them).
+inline void SortedSplitBoxes( const BVH::Fragment* frag, const uint32_t* o, uint32_t count, uint32_t pos, const f4& inv,
+	Box4& lbox, Box4& rbox, double* sumL = nullptr, double* sumR = nullptr )
+{
+	double s[2] = { 0, 0 };
+	for (uint32_t i = 0; i < count; i++)
+	{
+		const f4 lo = f4_load3( &frag[o[i]].bmin.x ), hi = f4_load3( &frag[o[i]].bmax.x );
+		( i < pos ? lbox : rbox ).Grow( lo, hi );
+		if (sumL) s[i >= pos] += RelativeHalfArea( frag[o[i]].bmin, frag[o[i]].bmax, inv );
+	}
+	if (sumL) *sumL = s[0], *sumR = s[1];
+}
+
+// Splits the lists after position pos of list 'axis': flags each value's side (side[value]: 1 when it
+// goes right), then partitions the other two lists stably, so all three stay sorted.
+inline void PartitionSortedLists( uint32_t* const ord[3], uint32_t count, int axis, uint32_t pos, uint8_t* side, uint32_t* temp )
+{
+	for (uint32_t i = 0; i < count; i++) side[ord[axis][i]] = i >= pos;
+	for (int a = 0; a < 3; a++) if (a != axis)
+	{
+		uint32_t *o = ord[a], l = 0, r = pos;
+		for (uint32_t i = 0; i < count; i++) temp[side[o[i]] ? r++ : l++] = o[i];
+		memcpy( o, temp, count * sizeof( uint32_t ) );
+	}
+}
+
+// order[a][0, n): the values items[i] (i where items is null) sorted by the centroid sum of frag[value]
+// on axis a, ties by value; the three sorts on up to three threads. keys: 3n of scratch.
+inline void SortByCentroids( const BVH::Fragment* frag, const uint32_t* items, uint32_t n, uint32_t threads, uint32_t* const order[3], uint64_t* keys )
+{
+	const uint32_t sortThreads = std::min( threads, 3u );
+	Fork( sortThreads, [&]( uint32_t ti ) {
+		for (uint32_t a = ti; a < 3; a += sortThreads)
+		{
+			uint64_t* k = keys + (size_t)a * n;
+			for (uint32_t i = 0; i < n; i++)
+			{
+				const uint32_t v = items ? items[i] : i;
+				k[i] = SweepKey( frag[v], (int)a, v );
+			}
+			std::sort( k, k + n );
+			for (uint32_t i = 0; i < n; i++) order[a][i] = (uint32_t)k[i];
+		}
+	} );
+}
+
 inline bool Builder::SweepSplitNode( const Task& t, Task& left, Task& right ) const
 {
 	BVH::BVHNode& node = slot[t.node];
@@ -2563,43 +2843,13 @@ inline bool Builder::SweepSplitNode( const Task& t, Task& left, Task& right ) co
 	float bestCost = cint * (float)t.count * area;
 	int bestAxis = -1;
 	uint32_t bestPos = 0;
-	float* rightArea = st.rightArea + t.first;
-	auto grow = [&]( Box4& b, uint32_t p ) { b.Grow( f4_load3( &frag[p].bmin.x ), f4_load3( &frag[p].bmax.x ) ); };
-	for (int a = 0; a < 3; a++)
-	{
-		const uint32_t* ord = st.order[a] + t.first;
-		Box4 acc;
-		for (uint32_t i = t.count - 1; i > 0; i--) grow( acc, ord[i] ), rightArea[i] = acc.RelativeHalfArea( inv );
-		acc = Box4();
-		for (uint32_t i = 1; i < t.count; i++)
-		{
-			grow( acc, ord[i - 1] );
-			const float cost = ctrav * area + cint * ( acc.RelativeHalfArea( inv ) * (float)i + rightArea[i] * (float)( t.count - i ) );
-			if (cost < bestCost) bestCost = cost, bestAxis = a, bestPos = i;
-		}
-	}
+	uint32_t* const ord[3] = { st.order[0] + t.first, st.order[1] + t.first, st.order[2] + t.first };
+	SweepSortedLists( frag, ord, t.count, inv, area, ctrav, cint, st.rightArea + t.first, bestCost, bestAxis, bestPos );
 	if (bestAxis < 0) return false;
-	if (t.depth >= 32)  // depth limit: object median on the axis of the widest centroid spread
-	{
-		float widest = -1;
-		for (int a = 0; a < 3; a++)
-		{
-			const uint32_t* ord = st.order[a] + t.first;
-			const float spread = ( frag[ord[t.count - 1]].bmin[a] + frag[ord[t.count - 1]].bmax[a] ) - ( frag[ord[0]].bmin[a] + frag[ord[0]].bmax[a] );
-			if (spread > widest) widest = spread, bestAxis = a;
-		}
-		bestPos = t.count / 2;
-	}
-	// partition: flag the sides along the chosen axis, then split the other two lists stably
+	if (t.depth >= 32) bestAxis = WidestSortedAxis( frag, ord, t.count ), bestPos = t.count / 2;  // depth limit: object median
 	Box4 lbox, rbox;
-	const uint32_t* ord = st.order[bestAxis] + t.first;
-	for (uint32_t i = 0; i < t.count; i++) st.side[ord[i]] = i >= bestPos, grow( i < bestPos ? lbox : rbox, ord[i] );
-	for (int a = 0; a < 3; a++) if (a != bestAxis)
-	{
-		uint32_t *o = st.order[a] + t.first, *tmp = st.temp + t.first, l = 0, r = bestPos;
-		for (uint32_t i = 0; i < t.count; i++) tmp[st.side[o[i]] ? r++ : l++] = o[i];
-		memcpy( o, tmp, t.count * sizeof( uint32_t ) );
-	}
+	SortedSplitBoxes( frag, ord[bestAxis], t.count, bestPos, inv, lbox, rbox );
+	PartitionSortedLists( ord, t.count, bestAxis, bestPos, st.side, st.temp + t.first );
 	const uint32_t pair = 2 * ( t.first + bestPos );  // slots as in [build.binned]
 	BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
 	l.aabbMin = lbox.Min(), l.aabbMax = lbox.Max(), r.aabbMin = rbox.Min(), r.aabbMax = rbox.Max();
@@ -2611,6 +2861,7 @@ inline bool Builder::SweepSplitNode( const Task& t, Task& left, Task& right ) co
 
 inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
 {
+	const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
 	uint32_t threads;
 	Box4 rootCent;
 	if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
@@ -2621,17 +2872,7 @@ inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
 	if (!keys) { bvh.Free( lists ), bvh.idxCount = 0, Finish( bvh ); return; }  // reported
 	st.order[0] = lists, st.order[1] = lists + n, st.order[2] = lists + 2 * (size_t)n, st.temp = lists + 3 * (size_t)n;
 	st.rightArea = (float*)( lists + 4 * (size_t)n ), st.side = (uint8_t*)( lists + 5 * (size_t)n );
-	// the three sorts, on up to three threads
-	const uint32_t sortThreads = std::min( threads, 3u );
-	Fork( sortThreads, [&]( uint32_t ti ) {
-		for (uint32_t a = ti; a < 3; a += sortThreads)
-		{
-			uint64_t* k = keys + (size_t)a * n;
-			for (uint32_t i = 0; i < n; i++) k[i] = SweepKey( bvh.fragment[bvh.primIdx[i]], (int)a, bvh.primIdx[i] );
-			std::sort( k, k + n );
-			for (uint32_t i = 0; i < n; i++) st.order[a][i] = (uint32_t)k[i];
-		}
-	} );
+	SortByCentroids( bvh.fragment, bvh.primIdx, n, threads, st.order, keys );
 	bvh.Free( keys );
 	Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
 	b.sweep = &st;
@@ -2646,58 +2887,70 @@ inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
 
 // ==== [build.sbvh] =================================================================================
 // BuildHQ: SBVH (Stich, Friedrich, Dietrich 2009, "Spatial Splits in Bounding Volume Hierarchies").
-// Each node weighs a leaf, the best binned object split (centroid bins, as Build) and, when the two
-// children of that object split overlap by more than alpha = 1e-5 of the root's area (the paper's
-// test), the best spatial split: the node's box is cut into equal slabs on each axis, every
-// reference is clipped into each slab it spans (the triangle itself is clipped, then intersected with
-// the reference's box, so repeated splits stay tight), and references are counted where they enter
-// and leave. A chosen spatial split is followed by reference unsplitting (section 4.4 of the paper):
-// a straddling reference goes to one side only when that is cheaper than duplicating it.
+// Each node weighs a leaf, the best object split and, when the two children of that object split
+// overlap by more than alpha = 1e-5 of the root's area (the paper's test), the best spatial split.
+// Object splits are exact, as in the paper: a full SAH sweep over the node's references sorted by
+// centroid on each axis (the helpers of [build.sweep]). Spatial splits are binned: the node's box is
+// cut into hqbvhbins equal slabs on each axis, every reference is clipped into each slab it spans (the
+// triangle itself is clipped, then intersected with the reference's box, so repeated splits stay
+// tight), and references are counted where they enter and leave. A chosen spatial split is followed
+// by reference unsplitting (section 4.4 of the paper): a straddling reference goes to one side only
+// when that is cheaper than duplicating it.
 //
-// Memory: every node owns the reference slots [first, limit): its references at the front, the rest
-// its split budget. A spatial split may only add as many references as its budget; the children share
-// what is left in proportion to their sizes, so the whole tree has at most (1 + hqSlack) x primitives
-// references, all in one array allocated up front. Ranges are disjoint, so the scheduler of
-// [build.binned] builds subtrees on all threads; node pairs come from an atomic counter and the final
-// depth-first pack (plus the leaf compaction below) gives the same tree for every thread count.
-// hqbvhbins sets the spatial bins (2..128) and the object bins, which are raised to TINYBVH_TOP_BINS in
-// nodes of more than TINYBVH_TOP_BINS_ABOVE references, as in Build (spatial bins stay: each costs
-// clipping work per straddling reference; 32 spatial bins at the top measured 0.2% lower SAH at 1.5x
-// the build time on samurai_monastry). hqHalfBins gives odd levels one bin more (the "half bin
-// counts" of the BVH-quality article). Beyond depth 32 the object median is used, as in Build.
-// Measured (samurai_monastry, 1 thread, C_INT = C_TRAV = 1): SAH 26.28 with 1.25x references, vs
-// 26.29 / 1.28x for Embree's rtcBuildBVH HIGH with spatial splits, in about half its build time.
+// Sorted lists: references live in one array by id (the primitives first, one new id per reference
+// split in two); each node holds three lists of its ids, sorted by centroid sum on x, y and z, in its
+// range of three list arrays. An object split partitions them stably, so they stay sorted; after a
+// spatial split only the parts of split references have new boxes: each child sorts just those and
+// merges them into its kept references, O(count + dup log dup) per node instead of a sort.
+//
+// Memory: every node owns the list slots [first, limit): its ids at the front, the rest its split
+// budget. A spatial split may only add as many references as its budget; the children share what is
+// left in proportion to the summed areas of their references (big references are the ones later
+// planes cut), so the whole tree has at most (1 + hqSlack) x primitives references, all allocated up
+// front (53 bytes per reference slot, plus 24 per primitive of sort keys). Ranges are disjoint, so the
+// scheduler of [build.binned] builds subtrees on all threads; node pairs come from an atomic counter
+// and the final depth-first pack (plus the leaf compaction below) gives the same tree for every thread
+// count. hqHalfBins gives odd levels one bin more (the "half bin counts" of the BVH-quality article).
+// Beyond depth 32 the object median is used, as in Build.
+// Measured (samurai_monastry, 1 thread, C_INT = C_TRAV = 1, 8 bins, hqSlack 0.5): SAH 25.92 with
+// 1.23x references (binned object splits and shares by count: 26.28 / 1.25x), vs 25.96 / 1.28x for
+// Embree's rtcBuildBVH HIGH with spatial splits (given room for 2x); build 330 ms against Embree's
+// 3322 ms in one bench run (the binned version: 501 ms, run next). The SAH moves by +-1% with the
+// bin count without a trend (8..64 bins: 25.75..26.28), as the article found; hqSlack 1 gives
+// 25.69 / 1.33x.
 
 namespace detail {
 
 struct SpatialState
 {
-	BuildInput in;                       // the triangles, for clipping
-	BVH::Fragment* ref;                  // the references (primIdx, box of the part in this subtree)
+	BuildInput in;                        // the triangles, for clipping
+	BVH::Fragment* ref;                   // the references by id (primIdx, box of the part in this subtree)
+	uint32_t* order[3];                   // per axis, by range: a node's reference ids by centroid sum
+	uint32_t* temp;                       // by range: sweep and partition scratch
+	uint64_t* keys;                       // by range: sort scratch for the parts of split references
+	uint32_t* twin;                       // by id: the id of the right part of a reference split in two
+	uint8_t* side;                        // by id: where a reference goes (spatial split: 0 left, 1 both, 2 right)
+	std::atomic<uint32_t> nextRef{ 0 };   // ids for the right parts of split references
 	std::atomic<uint32_t> nextSlot{ 2 };  // node pairs in the scratch array
-	double minOverlap = 0;               // alpha x root half area
+	double minOverlap = 0;                // alpha x root half area
 	uint32_t bins = HQBVHBINS;
 	bool halfBins = false;
 };
 
 enum { HQ_MAX_BINS = 129 };
 
-struct HQBins
+struct HQBins  // spatial bins: clipped boxes, references entering and leaving
 {
-	Box4 obj[3][HQ_MAX_BINS], sp[3][HQ_MAX_BINS];
-	uint32_t objCount[3][HQ_MAX_BINS], enter[3][HQ_MAX_BINS], exit[3][HQ_MAX_BINS];
+	Box4 box[3][HQ_MAX_BINS];
+	uint32_t enter[3][HQ_MAX_BINS], exit[3][HQ_MAX_BINS];
 	void Clear( uint32_t nb )
 	{
-		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < nb; b++)
-			obj[a][b] = sp[a][b] = Box4(), objCount[a][b] = enter[a][b] = exit[a][b] = 0;
+		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < nb; b++) box[a][b] = Box4(), enter[a][b] = exit[a][b] = 0;
 	}
 	void Merge( const HQBins& o, uint32_t nb )
 	{
 		for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < nb; b++)
-		{
-			obj[a][b].Grow( o.obj[a][b] ), sp[a][b].Grow( o.sp[a][b] );
-			objCount[a][b] += o.objCount[a][b], enter[a][b] += o.enter[a][b], exit[a][b] += o.exit[a][b];
-		}
+			box[a][b].Grow( o.box[a][b] ), enter[a][b] += o.enter[a][b], exit[a][b] += o.exit[a][b];
 	}
 };
 
@@ -2708,36 +2961,78 @@ inline void TriangleOf( const BuildInput& in, uint32_t prim, bvhvec3 v[3] )
 	v[0] = bvhvec3( in.verts[i0] ), v[1] = bvhvec3( in.verts[i1] ), v[2] = bvhvec3( in.verts[i2] );
 }
 
-// Box of the part of the triangle of r between lo and hi on axis a, intersected with r's box. Empty
-// (lo.x > hi.x) when rounding leaves nothing.
-inline Box4 ClipReference( const BuildInput& in, const BVH::Fragment& r, int a, float lo, float hi )
+// Boxes of the parts of triangle v (that of r) in the count slabs [planes[s], planes[s + 1]] on axis a,
+// each intersected with r's box: a part is bounded by the vertices inside its slab and the points
+// where edges cross its two planes (each plane's crossings serve both slabs beside it). A part is
+// empty (lo.x > hi.x) when rounding leaves nothing. emit( s, box ) receives them.
+template <class F> inline void ClipSlabs( const bvhvec3 v[3], const BVH::Fragment& r, int a, const float* planes, uint32_t count, F&& emit )
 {
-	bvhvec3 v[3];
-	TriangleOf( in, r.primIdx, v );
-	bvhvec3 bmin( 1e30f, 1e30f, 1e30f ), bmax( -1e30f, -1e30f, -1e30f );
-	auto add = [&]( const bvhvec3& p ) { bmin = tinybvh_min( bmin, p ), bmax = tinybvh_max( bmax, p ); };
+	bvhvec3 lo[HQ_MAX_BINS], hi[HQ_MAX_BINS];
+	for (uint32_t s = 0; s < count; s++) lo[s] = bvhvec3( 1e30f, 1e30f, 1e30f ), hi[s] = bvhvec3( -1e30f, -1e30f, -1e30f );
+	auto add = [&]( uint32_t s, const bvhvec3& p ) { lo[s] = tinybvh_min( lo[s], p ), hi[s] = tinybvh_max( hi[s], p ); };
 	for (int i = 0; i < 3; i++)
 	{
 		const bvhvec3 &p = v[i], &q = v[i == 2 ? 0 : i + 1];
-		if (p[a] >= lo && p[a] <= hi) add( p );
-		for (const float c : { lo, hi }) if (( p[a] < c && q[a] > c ) || ( p[a] > c && q[a] < c ))
+		for (uint32_t s = 0; s < count; s++) if (p[a] >= planes[s] && p[a] <= planes[s + 1]) add( s, p );
+		for (uint32_t k = 0; k <= count; k++)
 		{
+			const float c = planes[k];
+			if (!( ( p[a] < c && q[a] > c ) || ( p[a] > c && q[a] < c ) )) continue;
 			const float t = ( c - p[a] ) / ( q[a] - p[a] );
 			bvhvec3 x = p + ( q - p ) * t;
 			x[a] = c;
-			add( x );
+			if (k > 0) add( k - 1, x );
+			if (k < count) add( k, x );
 		}
 	}
-	bmin = tinybvh_max( bmin, r.bmin ), bmax = tinybvh_min( bmax, r.bmax );
-	bmin[a] = std::max( bmin[a], lo ), bmax[a] = std::min( bmax[a], hi );
-	Box4 b;
-	if (bmin.x <= bmax.x && bmin.y <= bmax.y && bmin.z <= bmax.z)
-		b.bmin = f4_load4( bmin.x, bmin.y, bmin.z, 0 ), b.bmax = f4_load4( bmax.x, bmax.y, bmax.z, 0 );
-	return b;
+	for (uint32_t s = 0; s < count; s++)
+	{
+		bvhvec3 bmin = tinybvh_max( lo[s], r.bmin ), bmax = tinybvh_min( hi[s], r.bmax );
+		bmin[a] = std::max( bmin[a], planes[s] ), bmax[a] = std::min( bmax[a], planes[s + 1] );
+		Box4 b;
+		if (bmin.x <= bmax.x && bmin.y <= bmax.y && bmin.z <= bmax.z)
+			b.bmin = f4_load4( bmin.x, bmin.y, bmin.z, 0 ), b.bmax = f4_load4( bmax.x, bmax.y, bmax.z, 0 );
+		emit( s, b );
+	}
+}
+
+// Box of the part of the triangle of r between lo and hi on axis a (one slab of ClipSlabs).
+inline Box4 ClipReference( const BuildInput& in, const BVH::Fragment& r, int a, float lo, float hi )
+{
+	const float planes[2] = { lo, hi };
+	bvhvec3 v[3];
+	TriangleOf( in, r.primIdx, v );
+	Box4 part;
+	ClipSlabs( v, r, a, planes, 1, [&]( uint32_t, const Box4& b ) { part = b; } );
+	return part;
 }
 
 inline bool Empty( const Box4& b ) { return b.Min().x > b.Max().x; }
 inline void StoreBox( BVH::Fragment& f, const Box4& b ) { f.bmin = b.Min(), f.bmax = b.Max(); }
+
+// Spatial split, one axis: writes the reference ids of one child, sorted on axis a, to out. src: the
+// node's list; keep: the side code of the child's own references (0 left, 2 right), which keep their
+// boxes and so their order. The dup references split in two (code 1) have new boxes: they are sorted
+// apart and merged in from the back. out has room for kept + dup ids; keys: dup of scratch.
+inline void SpatialChildList( const SpatialState& st, const uint32_t* src, uint32_t count, int a, uint8_t keep, uint32_t kept,
+	uint32_t dup, uint32_t* out, uint64_t* keys )
+{
+	uint32_t u = 0, c = kept;
+	for (uint32_t i = 0; i < count; i++)
+	{
+		const uint32_t id = src[i], code = st.side[id];
+		if (code == keep) out[u++] = id; else if (code == 1) out[c++] = keep ? st.twin[id] : id;
+	}
+	if (dup == 0) return;
+	for (uint32_t j = 0; j < dup; j++) keys[j] = SweepKey( st.ref[out[kept + j]], a, j );
+	std::sort( keys, keys + dup );
+	for (uint32_t j = 0; j < dup; j++) keys[j] = ( keys[j] >> 32 << 32 ) | out[kept + (uint32_t)keys[j]];  // position -> id
+	int64_t i = (int64_t)kept - 1, k = (int64_t)dup - 1;
+	uint32_t w = kept + dup;
+	while (k >= 0)
+		if (i >= 0 && SweepKey( st.ref[out[i]], a, 0 ) >> 32 > keys[k] >> 32) out[--w] = out[i--];
+		else out[--w] = (uint32_t)keys[k--];
+}
 
 inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, bool mayFork ) const
 {
@@ -2745,73 +3040,25 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 	node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
 	if (t.count < 2) return false;
 	const SpatialState& st = *spatial;
-	BVH::Fragment* ref = st.ref + t.first;
+	BVH::Fragment* ref = st.ref;
 	const uint32_t count = t.count, slack = t.limit - t.first - count;
 	const bvhvec3 ext = node.aabbMax - node.aabbMin;
 	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
 	if (!( maxExt > 0 )) return false;
 	const f4 inv = f4_set( 1.0f / maxExt );  // relative areas, as in SplitBinned
 	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
-	// nb: spatial bins; ob: object bins, as many as Build uses at the top where that is more
-	const uint32_t nb = st.bins + ( st.halfBins && ( t.depth & 1 ) ? 1 : 0 );
-	const uint32_t ob = count > TINYBVH_TOP_BINS_ABOVE ? std::max( nb, (uint32_t)TINYBVH_TOP_BINS ) : nb, mb = std::max( nb, ob );
-	HQBins bins;
-	bins.Clear( mb );
-	// Fills bins over the node's references with binRange( first, count, bins ); on all threads at the
-	// top of the tree (partial bins allocated through the context, merged in thread order).
-	auto binAll = [&]( auto&& binRange ) {
-		const uint32_t forkThreads = ( mayFork && count >= 65536 && threads > 1 ) ? threads : 1;
-		HQBins* part = forkThreads > 1 ? (HQBins*)bvh.Allocate( forkThreads * sizeof( HQBins ) ) : nullptr;
-		if (!part) { binRange( 0, count, bins ); return; }
-		Fork( forkThreads, [&]( uint32_t ti ) {
-			const uint32_t a = (uint32_t)( (uint64_t)count * ti / forkThreads ), b = (uint32_t)( (uint64_t)count * ( ti + 1 ) / forkThreads );
-			part[ti].Clear( mb ), binRange( a, b - a, part[ti] );
-		} );
-		for (uint32_t ti = 0; ti < forkThreads; ti++) bins.Merge( part[ti], mb );
-		bvh.Free( part );
-	};
-	// object split: centroid bins, as Build
-	float smin[3], scale[3];
-	AxisScales( t.cent, ob, smin, scale );
-	binAll( [&]( uint32_t first, uint32_t n, HQBins& out ) {
-		for (uint32_t i = first; i < first + n; i++)
-		{
-			const f4 lo = f4_load3( &ref[i].bmin.x ), hi = f4_load3( &ref[i].bmax.x );
-			float pos[4];
-			f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), f4_load4( smin[0], smin[1], smin[2], 0 ) ), f4_load4( scale[0], scale[1], scale[2], 0 ) ) );
-			for (int a = 0; a < 3; a++)
-			{
-				const uint32_t b = std::min( (uint32_t)pos[a], ob - 1 );
-				out.obj[a][b].Grow( lo, hi ), out.objCount[a][b]++;
-			}
-		}
-	} );
+	uint32_t* const ord[3] = { st.order[0] + t.first, st.order[1] + t.first, st.order[2] + t.first };
+	// object split: the exact sweep over the sorted lists ([build.sweep])
 	float bestCost = cint * (float)count * area;  // a leaf
 	int objAxis = -1, spAxis = -1;
-	uint32_t objBin = 0, spBin = 0;
+	uint32_t objPos = 0, spBin = 0;
+	SweepSortedLists( ref, ord, count, inv, area, ctrav, cint, (float*)( st.temp + t.first ), bestCost, objAxis, objPos );
 	Box4 objL, objR;
-	float leftArea[HQ_MAX_BINS];
-	uint32_t leftCount[HQ_MAX_BINS];
-	Box4 leftBox[HQ_MAX_BINS];
-	for (int a = 0; a < 3; a++) if (scale[a] > 0)
-	{
-		Box4 acc;
-		uint32_t n = 0;
-		for (uint32_t b = 0; b < ob - 1; b++)
-			acc.Grow( bins.obj[a][b] ), n += bins.objCount[a][b], leftBox[b] = acc, leftArea[b] = n ? acc.RelativeHalfArea( inv ) : 0, leftCount[b] = n;
-		acc = Box4(), n = 0;
-		for (uint32_t b = ob - 1; b > 0; b--)
-		{
-			acc.Grow( bins.obj[a][b] ), n += bins.objCount[a][b];
-			if (n == 0 || leftCount[b - 1] == 0) continue;
-			const float cost = ctrav * area + cint * ( leftArea[b - 1] * (float)leftCount[b - 1] + acc.RelativeHalfArea( inv ) * (float)n );
-			if (cost < bestCost) bestCost = cost, objAxis = a, objBin = b, objL = leftBox[b - 1], objR = acc;
-		}
-	}
+	double objSumL = 0, objSumR = 0;
+	if (objAxis >= 0) SortedSplitBoxes( ref, ord[objAxis], count, objPos, inv, objL, objR, &objSumL, &objSumR );
 	// spatial split: tried when the object split's children overlap noticeably (or there is none)
 	uint32_t spLeft = 0, spRight = 0;
 	Box4 spL, spR;
-	float spScale[3] = { 0, 0, 0 };
 	bool trySpatial = slack > 0 && t.depth < 32;
 	if (trySpatial && objAxis >= 0)
 	{
@@ -2819,7 +3066,9 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 		overlap.bmin = f4_max( objL.bmin, objR.bmin ), overlap.bmax = f4_min( objL.bmax, objR.bmax );
 		trySpatial = HalfArea( overlap.Min(), overlap.Max() ) > st.minOverlap;
 	}
+	const uint32_t nb = st.bins + ( st.halfBins && ( t.depth & 1 ) ? 1 : 0 );
 	const bvhvec3 nmin = node.aabbMin;
+	float spScale[3] = { 0, 0, 0 };
 	auto spatialBin = [&]( int a, float x ) {
 		const float p = ( x - nmin[a] ) * spScale[a];
 		return p > 0 ? std::min( (uint32_t)p, nb - 1 ) : 0u;
@@ -2832,27 +3081,55 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 			const float s = (float)nb / ext[a];
 			spScale[a] = ( ext[a] > 0 && std::isfinite( s ) ) ? s : 0;
 		}
-		binAll( [&]( uint32_t first, uint32_t n, HQBins& out ) {
-			for (uint32_t i = first; i < first + n; i++) for (int a = 0; a < 3; a++) if (spScale[a] > 0)
+		// bin: on all threads at the top of the tree (partial bins through the context, merged in order)
+		HQBins bins;
+		bins.Clear( nb );
+		auto binRange = [&]( uint32_t first, uint32_t n, HQBins& out ) {
+			for (uint32_t i = first; i < first + n; i++)
 			{
-				const BVH::Fragment& r = ref[i];
-				const uint32_t b0 = spatialBin( a, r.bmin[a] ), b1 = spatialBin( a, r.bmax[a] );
-				out.enter[a][b0]++, out.exit[a][b1]++;
-				if (b0 == b1) { out.sp[a][b0].Grow( f4_load3( &r.bmin.x ), f4_load3( &r.bmax.x ) ); continue; }
-				for (uint32_t b = b0; b <= b1; b++)
-					out.sp[a][b].Grow( ClipReference( st.in, r, a, b == b0 ? r.bmin[a] : plane( a, b ), b == b1 ? r.bmax[a] : plane( a, b + 1 ) ) );
+				const BVH::Fragment& r = ref[ord[0][i]];
+				bvhvec3 v[3];
+				bool fetched = false;  // the triangle, once for all axes it straddles
+				for (int a = 0; a < 3; a++) if (spScale[a] > 0)
+				{
+					const uint32_t b0 = spatialBin( a, r.bmin[a] ), b1 = spatialBin( a, r.bmax[a] );
+					out.enter[a][b0]++, out.exit[a][b1]++;
+					if (b0 == b1) { out.box[a][b0].Grow( f4_load3( &r.bmin.x ), f4_load3( &r.bmax.x ) ); continue; }
+					if (!fetched) TriangleOf( st.in, r.primIdx, v ), fetched = true;
+					float planes[HQ_MAX_BINS + 1];
+					const uint32_t span = b1 - b0 + 1;
+					planes[0] = r.bmin[a], planes[span] = r.bmax[a];
+					for (uint32_t k = 1; k < span; k++) planes[k] = plane( a, b0 + k );
+					ClipSlabs( v, r, a, planes, span, [&]( uint32_t k, const Box4& b ) { out.box[a][b0 + k].Grow( b ); } );
+				}
 			}
-		} );
+		};
+		const uint32_t forkThreads = ( mayFork && count >= 65536 && threads > 1 ) ? threads : 1;
+		HQBins* part = forkThreads > 1 ? (HQBins*)bvh.Allocate( forkThreads * sizeof( HQBins ) ) : nullptr;
+		if (!part) binRange( 0, count, bins );
+		else
+		{
+			Fork( forkThreads, [&]( uint32_t ti ) {
+				const uint32_t a = (uint32_t)( (uint64_t)count * ti / forkThreads ), b = (uint32_t)( (uint64_t)count * ( ti + 1 ) / forkThreads );
+				part[ti].Clear( nb ), binRange( a, b - a, part[ti] );
+			} );
+			for (uint32_t ti = 0; ti < forkThreads; ti++) bins.Merge( part[ti], nb );
+			bvh.Free( part );
+		}
+		// sweep the bins
+		float leftArea[HQ_MAX_BINS];
+		uint32_t leftCount[HQ_MAX_BINS];
+		Box4 leftBox[HQ_MAX_BINS];
 		for (int a = 0; a < 3; a++) if (spScale[a] > 0)
 		{
 			Box4 acc;
 			uint32_t n = 0;
 			for (uint32_t b = 0; b < nb - 1; b++)
-				acc.Grow( bins.sp[a][b] ), n += bins.enter[a][b], leftBox[b] = acc, leftArea[b] = n ? acc.RelativeHalfArea( inv ) : 0, leftCount[b] = n;
+				acc.Grow( bins.box[a][b] ), n += bins.enter[a][b], leftBox[b] = acc, leftArea[b] = n ? acc.RelativeHalfArea( inv ) : 0, leftCount[b] = n;
 			acc = Box4(), n = 0;
 			for (uint32_t b = nb - 1; b > 0; b--)
 			{
-				acc.Grow( bins.sp[a][b] ), n += bins.exit[a][b];
+				acc.Grow( bins.box[a][b] ), n += bins.exit[a][b];
 				if (n == 0 || leftCount[b - 1] == 0 || leftCount[b - 1] + n > count + slack) continue;
 				const float cost = ctrav * area + cint * ( leftArea[b - 1] * (float)leftCount[b - 1] + acc.RelativeHalfArea( inv ) * (float)n );
 				if (cost < bestCost) bestCost = cost, spAxis = a, spBin = b, spL = leftBox[b - 1], spR = acc, spLeft = leftCount[b - 1], spRight = n;
@@ -2860,104 +3137,86 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 		}
 	}
 	if (objAxis < 0 && spAxis < 0) return false;  // a leaf is cheapest
-	// partition: the left child's references end up in [0, nl), the right child's in [nl, nl + nr)
-	uint32_t nl = 0, nr = 0;
-	auto goesLeft = [&]( const BVH::Fragment& f ) { return BinOf( f.bmin[objAxis] + f.bmax[objAxis], smin[objAxis], scale[objAxis], ob ) < objBin; };
-	if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
+	// partition: the children's boxes, sizes and sums of reference areas (which share the budget)
+	uint32_t nl, nr, dup = 0;
+	Box4 lbox, rbox;
+	double sumL = 0, sumR = 0;
+	if (t.depth >= 32 || spAxis < 0)
 	{
-		const int a = LongestAxis( t.cent );
-		nl = count / 2, nr = count - nl;
-		std::nth_element( ref, ref + nl, ref + count, [a]( const BVH::Fragment& x, const BVH::Fragment& y ) {
-			const float sx = x.bmin[a] + x.bmax[a], sy = y.bmin[a] + y.bmax[a];
-			return sx < sy || ( sx == sy && x.primIdx < y.primIdx );
-		} );
-	}
-	else if (spAxis < 0)
-	{
-		uint32_t i = 0, j = count;
-		while (true)
+		if (t.depth >= 32)  // depth limit: object median on the axis of the widest centroid spread
 		{
-			while (i < j && goesLeft( ref[i] )) i++;
-			while (i < j && !goesLeft( ref[j - 1] )) j--;
-			if (i + 1 >= j) break;
-			std::swap( ref[i], ref[j - 1] );
-			i++, j--;
+			objAxis = WidestSortedAxis( ref, ord, count ), objPos = count / 2, objL = objR = Box4();
+			SortedSplitBoxes( ref, ord[objAxis], count, objPos, inv, objL, objR, &objSumL, &objSumR );
 		}
-		nl = i, nr = count - i;
+		PartitionSortedLists( ord, count, objAxis, objPos, st.side, st.temp + t.first );
+		nl = objPos, nr = count - objPos, lbox = objL, rbox = objR, sumL = objSumL, sumR = objSumR;
 	}
 	else
 	{
-		// three groups by the bins a reference spans: [left only | straddling | right only]
+		// each reference goes left (code 0), right (2) or, when it straddles the plane, to one side or
+		// to both, clipped (1): unsplitting puts it on one side when that is cheaper than duplicating it
 		const int a = spAxis;
-		uint32_t lo = 0, mid = 0, hi = count;
-		while (mid < hi)
-		{
-			const BVH::Fragment& r = ref[mid];
-			const uint32_t b0 = spatialBin( a, r.bmin[a] ), b1 = spatialBin( a, r.bmax[a] );
-			if (b1 < spBin) std::swap( ref[lo++], ref[mid++] );
-			else if (b0 >= spBin) std::swap( ref[mid], ref[--hi] );
-			else mid++;
-		}
-		// unsplitting: each straddler goes left (code 0), right (2) or to both sides, clipped (1)
 		const float pos = plane( a, spBin );
-		uint32_t dup = 0;
-		for (uint32_t i = lo; i < hi; i++)
+		const float aL = spL.RelativeHalfArea( inv ), aR = spR.RelativeHalfArea( inv );
+		uint32_t n0 = 0, n2 = 0;
+		auto add = [&]( Box4& box, double& sum, const Box4& b ) { box.Grow( b ), sum += b.RelativeHalfArea( inv ); };
+		for (uint32_t i = 0; i < count; i++)
 		{
-			BVH::Fragment& r = ref[i];
+			const uint32_t id = ord[a][i];
+			BVH::Fragment& r = ref[id];
 			Box4 b;
 			b.Grow( f4_load3( &r.bmin.x ), f4_load3( &r.bmax.x ) );
-			Box4 l = spL, rr = spR;
-			l.Grow( b ), rr.Grow( b );
-			const float aL = spL.RelativeHalfArea( inv ), aR = spR.RelativeHalfArea( inv );
-			const float cSplit = aL * (float)spLeft + aR * (float)spRight;
-			const float cLeft = l.RelativeHalfArea( inv ) * (float)spLeft + aR * (float)( spRight - 1 );
-			const float cRight = aL * (float)( spLeft - 1 ) + rr.RelativeHalfArea( inv ) * (float)spRight;
-			uint32_t code = 1;
+			const uint32_t b0 = spatialBin( a, r.bmin[a] ), b1 = spatialBin( a, r.bmax[a] );
+			uint32_t code = b1 < spBin ? 0 : b0 >= spBin ? 2 : 1;
 			Box4 partL, partR;
-			if (dup < slack && cSplit <= cLeft && cSplit <= cRight)
+			if (code == 1)
 			{
-				partL = ClipReference( st.in, r, a, r.bmin[a], pos ), partR = ClipReference( st.in, r, a, pos, r.bmax[a] );
-				if (Empty( partL )) code = 2; else if (Empty( partR )) code = 0;
+				Box4 l = spL, rr = spR;
+				l.Grow( b ), rr.Grow( b );
+				const float cSplit = aL * (float)spLeft + aR * (float)spRight;
+				const float cLeft = l.RelativeHalfArea( inv ) * (float)spLeft + aR * (float)( spRight - 1 );
+				const float cRight = aL * (float)( spLeft - 1 ) + rr.RelativeHalfArea( inv ) * (float)spRight;
+				if (dup < slack && cSplit <= cLeft && cSplit <= cRight)
+				{
+					partL = ClipReference( st.in, r, a, r.bmin[a], pos ), partR = ClipReference( st.in, r, a, pos, r.bmax[a] );
+					if (Empty( partL )) code = 2; else if (Empty( partR )) code = 0;
+				}
+				else code = cLeft <= cRight ? 0 : 2;
+				if (code == 0) spL = l, spRight--;
+				else if (code == 2) spR = rr, spLeft--;
 			}
-			else code = cLeft <= cRight ? 0 : 2;
-			if (code == 0) spL = l, spRight--;
-			else if (code == 2) spR = rr, spLeft--;
-			else StoreBox( r, partL ), ref[count + dup++] = r, StoreBox( ref[count + dup - 1], partR );
-			r.clipped = code;  // scratch, reset below
+			st.side[id] = (uint8_t)code;
+			if (code == 0) add( lbox, sumL, b ), n0++;
+			else if (code == 2) add( rbox, sumR, b ), n2++;
+			else
+			{
+				const uint32_t id2 = spatial->nextRef.fetch_add( 1 );  // below limit: see BuildSpatial
+				st.twin[id] = id2, ref[id2] = r, dup++;
+				StoreBox( r, partL ), StoreBox( ref[id2], partR ), add( lbox, sumL, partL ), add( rbox, sumR, partR );
+			}
 		}
-		// order the straddlers [left | both | right]; the right parts of 'both' already sit after count
-		uint32_t sl = lo, sm = lo, sh = hi;
-		while (sm < sh)
-		{
-			const uint32_t code = ref[sm].clipped;
-			if (code == 0) std::swap( ref[sl++], ref[sm++] );
-			else if (code == 2) std::swap( ref[sm], ref[--sh] );
-			else sm++;
-		}
-		nl = sh, nr = count + dup - sh;  // right: [right only straddlers | right only | right parts]
-		for (uint32_t i = lo; i < hi; i++) ref[i].clipped = 0;
+		nl = n0 + dup, nr = n2 + dup;
 	}
-	if (nl == 0 || nr == 0) return false;  // rounding left one side empty: stay a leaf (references intact)
-	// share the remaining budget, then move the right block to its place
-	const uint32_t remaining = slack - ( nl + nr - count );
-	const uint32_t slackL = (uint32_t)( (uint64_t)remaining * nl / ( nl + nr ) );
-	if (slackL) memmove( ref + nl + slackL, ref + nl, (size_t)nr * sizeof( BVH::Fragment ) );
-	Box4 lbox, rbox;
-	left.cent = Box4(), right.cent = Box4();
-	for (uint32_t i = 0; i < nl; i++)
+	if (nl == 0 || nr == 0) return false;  // rounding left one side empty: stay a leaf
+	// share the remaining budget by the children's sums of reference areas: big references are the
+	// ones that straddle later planes (shares by count measured 0.7% higher SAH on samurai_monastry)
+	const uint32_t remaining = slack - dup;
+	const double sum = sumL + sumR;
+	const uint32_t slackL = sum > 0 ? std::min( remaining, (uint32_t)( (double)remaining * ( sumL / sum ) ) )
+		: (uint32_t)( (uint64_t)remaining * nl / ( nl + nr ) );
+	for (int a = 0; a < 3; a++)  // the children's lists: left at the front, right after the left's budget
 	{
-		const f4 lo = f4_load3( &ref[i].bmin.x ), hi = f4_load3( &ref[i].bmax.x ), c = f4_add( lo, hi );
-		lbox.Grow( lo, hi ), left.cent.Grow( c, c );
-	}
-	for (uint32_t i = nl + slackL; i < nl + slackL + nr; i++)
-	{
-		const f4 lo = f4_load3( &ref[i].bmin.x ), hi = f4_load3( &ref[i].bmax.x ), c = f4_add( lo, hi );
-		rbox.Grow( lo, hi ), right.cent.Grow( c, c );
+		if (spAxis < 0 || t.depth >= 32) { if (slackL) memmove( ord[a] + nl + slackL, ord[a] + nl, (size_t)nr * sizeof( uint32_t ) ); continue; }
+		uint32_t* src = st.temp + t.first;
+		memcpy( src, ord[a], count * sizeof( uint32_t ) );
+		SpatialChildList( st, src, count, a, 0, nl - dup, dup, ord[a], st.keys + t.first );
+		SpatialChildList( st, src, count, a, 2, nr - dup, dup, ord[a] + nl + slackL, st.keys + t.first );
 	}
 	const uint32_t pair = spatial->nextSlot.fetch_add( 2 );
 	BVH::BVHNode &l = slot[pair], &r = slot[pair + 1];
 	l.aabbMin = lbox.Min(), l.aabbMax = lbox.Max(), r.aabbMin = rbox.Min(), r.aabbMax = rbox.Max();
 	node.leftFirst = pair, node.triCount = 0;
+	left.cent = right.cent = Box4();  // unused: the lists are sorted
 	left.node = pair, left.first = t.first, left.count = nl, left.depth = t.depth + 1, left.limit = t.first + nl + slackL;
 	right.node = pair + 1, right.first = t.first + nl + slackL, right.count = nr, right.depth = t.depth + 1, right.limit = t.limit;
 	return true;
@@ -2968,6 +3227,7 @@ inline void Builder::BuildSpatial( BVH& bvh, const BuildInput& in )
 	const float slackFraction = bvh.hqSlack >= 0 ? std::min( bvh.hqSlack, 4.0f ) : 0.0f;  // NaN: 0
 	const uint64_t extra64 = (uint64_t)( (double)in.primCount * slackFraction );
 	const uint32_t extra = (uint32_t)std::min<uint64_t>( extra64, in.primCount > 0x7fffffffu ? 0 : 0x7fffffffu - in.primCount );
+	const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
 	uint32_t threads;
 	Box4 rootCent;
 	if (!Start( bvh, in, in.primCount + extra, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } ))
@@ -2976,26 +3236,34 @@ inline void Builder::BuildSpatial( BVH& bvh, const BuildInput& in )
 		return;
 	}
 	bvh.refittable = false;
+	// Reference ids: the first n are the primitives; each split adds one, within the budget, so ids
+	// stay below limit. Ids only address storage: every decision depends on boxes and list order
+	// (ties by position), so the tree is the same for every thread count.
 	const uint32_t n = bvh.idxCount, limit = n + extra;
 	SpatialState st;
 	st.ref = (BVH::Fragment*)bvh.Allocate( (size_t)limit * sizeof( BVH::Fragment ) );
-	if (!st.ref) { bvh.idxCount = 0, Finish( bvh ); return; }  // reported
+	uint32_t* lists = st.ref ? (uint32_t*)bvh.Allocate( (size_t)limit * ( 5 * sizeof( uint32_t ) + 1 ) ) : nullptr;
+	st.keys = lists ? (uint64_t*)bvh.Allocate( std::max( (size_t)limit, 3 * (size_t)n ) * sizeof( uint64_t ) ) : nullptr;
+	if (!st.keys) { bvh.Free( lists ), bvh.Free( st.ref ), bvh.idxCount = 0, Finish( bvh ); return; }  // reported
+	for (uint32_t a = 0; a < 3; a++) st.order[a] = lists + a * (size_t)limit;
+	st.temp = lists + 3 * (size_t)limit, st.twin = lists + 4 * (size_t)limit, st.side = (uint8_t*)( lists + 5 * (size_t)limit );
 	for (uint32_t i = 0; i < n; i++) st.ref[i] = bvh.fragment[bvh.primIdx[i]];
-	st.in = in, st.bins = std::max( 2u, std::min( bvh.hqbvhbins, (uint32_t)HQ_MAX_BINS - 1 ) ), st.halfBins = bvh.hqHalfBins;
+	SortByCentroids( st.ref, nullptr, n, threads, st.order, st.keys );
+	st.nextRef = n, st.in = in, st.bins = std::max( 2u, std::min( bvh.hqbvhbins, (uint32_t)HQ_MAX_BINS - 1 ) ), st.halfBins = bvh.hqHalfBins;
 	st.minOverlap = 1e-5 * HalfArea( bvh.aabbMin, bvh.aabbMax );
 	Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
 	b.spatial = &st, b.capacity = limit;
 	b.Run( rootCent, n );
-	// leaves point into the reference array, which has gaps: gather their primitives in node order
+	// leaves point into the lists, which have gaps: gather their primitives in node order
 	uint32_t out = 0;
 	for (uint32_t i = 0; i < bvh.usedNodes; i++) if (i != 1 && bvh.bvhNode[i].isLeaf())
 	{
 		BVH::BVHNode& leaf = bvh.bvhNode[i];
-		for (uint32_t k = 0; k < leaf.triCount; k++) bvh.primIdx[out + k] = st.ref[leaf.leftFirst + k].primIdx;
+		for (uint32_t k = 0; k < leaf.triCount; k++) bvh.primIdx[out + k] = st.ref[st.order[0][leaf.leftFirst + k]].primIdx;
 		leaf.leftFirst = out, out += leaf.triCount;
 	}
 	bvh.idxCount = out;
-	bvh.Free( st.ref );
+	bvh.Free( st.keys ), bvh.Free( lists ), bvh.Free( st.ref );
 	Finish( bvh );
 }
 
@@ -3458,6 +3726,9 @@ struct Reinsertion
 	Node* n;
 	uint32_t root;
 	Candidate* heap;
+	uint32_t *stamp = nullptr, epoch = 0;  // optional: when each node last changed (see Treelet)
+
+	void Touch( uint32_t i ) { if (stamp) stamp[i] = epoch; }
 
 	static float Area( const Node& a ) { return tinybvh_half_area( a.aabbMax - a.aabbMin ); }
 	static float UnionArea( const Node& a, const Node& b )
@@ -3468,6 +3739,7 @@ struct Reinsertion
 	void Replace( uint32_t parent, uint32_t from, uint32_t to )  // relink: 'to' takes 'from's place under parent
 	{
 		if (parent == kNoNode) root = to; else if (n[parent].left == from) n[parent].left = to; else n[parent].right = to;
+		if (parent != kNoNode) Touch( parent );
 		n[to].parent = parent;
 	}
 	// Recomputes boxes and heights from i up to the root (stopping where nothing changes); returns the
@@ -3484,7 +3756,7 @@ struct Reinsertion
 			if (lo.x == a.aabbMin.x && lo.y == a.aabbMin.y && lo.z == a.aabbMin.z && hi.x == a.aabbMax.x &&
 				hi.y == a.aabbMax.y && hi.z == a.aabbMax.z && h == a.height) break;
 			const float before = Area( a );
-			a.aabbMin = lo, a.aabbMax = hi, a.height = h;
+			a.aabbMin = lo, a.aabbMax = hi, a.height = h, Touch( i );
 			gain += (double)before - Area( a );
 		}
 		return gain;
@@ -3587,8 +3859,143 @@ struct Reinsertion
 		m.left = A, m.right = B, m.triCount = 0, m.height = 1 + std::max( n[A].height, n[B].height );
 		m.aabbMin = tinybvh_min( n[A].aabbMin, n[B].aabbMin ), m.aabbMax = tinybvh_max( n[A].aabbMax, n[B].aabbMax );
 		n[A].parent = n[B].parent = freeN;
+		Touch( freeN );
 		Attach( freeN, S, freeP );
 		return 0;
+	}
+};
+
+// Karras, Aila 2013, "Fast Parallel Construction of High-Quality Bounding Volume Hierarchies",
+// section 4: treelet restructuring. A treelet grows from a root by replacing its largest-area leaf
+// that is an interior node of the tree with that node's two children, until it has kLeaves leaves.
+// Dynamic programming over the subsets of those leaves then finds the binary tree over them with
+// the smallest sum of interior areas (the leaves' subtrees stay as they are, so that sum is all of
+// the treelet's share of the SAH), and the treelet is rewritten in its own slots when that is lower.
+// Reinsertion moves one subtree at a time; this reorders a neighbourhood at once, and the two
+// alternate (see Maintenance::Optimize). Cost: 2^7 subset boxes and 3^7 / 2 splits per treelet.
+struct Treelet
+{
+	typedef BVH_Verbose::BVHNode Node;
+	struct Visit { uint32_t node, depth; };
+	static const uint32_t kLeaves = 7, kSets = 1u << kLeaves;
+	Node* n;
+	// Optional change stamps (Reinsertion sets them too): pass 'epoch' skips a treelet none of whose
+	// nodes changed since pass epoch - 1 began, as its best topology is then the one it has.
+	uint32_t *stamp = nullptr, epoch = 0;
+	uint32_t leaf[kLeaves], inner[kLeaves - 1], leafs, inners;
+	// Areas in double (HalfArea), as SAHCost sums them: huge coordinates overflow float areas.
+	double cost[kSets];            // subset -> least area sum of a subtree over it, its own node included
+	uint8_t part[kSets];           // subset -> the part of that best split that holds its lowest leaf
+	uint32_t slot[kSets];          // subset -> its node in the rewritten treelet
+	bvhvec3 lo[kSets], hi[kSets];  // subset -> the union of its leaves' boxes
+
+	static double Area( const Node& a ) { return HalfArea( a.aabbMin, a.aabbMax ); }
+	void Grow( uint32_t root )
+	{
+		leafs = 2, inners = 1, inner[0] = root, leaf[0] = n[root].left, leaf[1] = n[root].right;
+		while (leafs < kLeaves)
+		{
+			uint32_t best = kNoNode;
+			double bestArea = -1;
+			for (uint32_t i = 0; i < leafs; i++)
+			{
+				const double a = n[leaf[i]].isLeaf() ? -1 : Area( n[leaf[i]] );
+				if (a > bestArea) bestArea = a, best = i;
+			}
+			if (best == kNoNode) break;  // only tree leaves left
+			const uint32_t x = leaf[best];
+			inner[inners++] = x, leaf[best] = n[x].left, leaf[leafs++] = n[x].right;
+		}
+	}
+	// Restructures the treelet under root (at depth 'depth'); returns the area decrease, 0 if kept.
+	double Restructure( uint32_t root, uint32_t depth, double minGain )
+	{
+		Grow( root );
+		if (leafs < 3) return 0;  // two leaves have one topology
+		if (stamp)
+		{
+			bool changed = false;
+			for (uint32_t i = 0; i < inners; i++) changed |= stamp[inner[i]] + 1 >= epoch;
+			for (uint32_t i = 0; i < leafs; i++) changed |= stamp[leaf[i]] + 1 >= epoch;
+			if (!changed) return 0;
+		}
+		for (uint32_t i = 0; i < leafs; i++) lo[1u << i] = n[leaf[i]].aabbMin, hi[1u << i] = n[leaf[i]].aabbMax, cost[1u << i] = 0;
+		const uint32_t full = ( 1u << leafs ) - 1;
+		for (uint32_t s = 3; s <= full; s++)  // subsets after their subsets
+		{
+			const uint32_t low = s & ( 0u - s ), rest = s ^ low;
+			if (rest == 0) continue;  // one leaf
+			lo[s] = tinybvh_min( lo[rest], lo[low] ), hi[s] = tinybvh_max( hi[rest], hi[low] );
+			double best = std::numeric_limits<double>::infinity();
+			uint32_t bestPart = low;  // a local: a store to part (bytes) could alias cost in the loop
+			for (uint32_t q = ( rest - 1 ) & rest;; q = ( q - 1 ) & rest)  // each split once: 'low' joins q (q != rest)
+			{
+				const double c = cost[low | q] + cost[rest ^ q];
+				if (c < best) best = c, bestPart = low | q;
+				if (q == 0) break;
+			}
+			cost[s] = HalfArea( lo[s], hi[s] ) + best, part[s] = (uint8_t)bestPart;
+		}
+		// plan: the interior subsets top-down (breadth first) and the height the treelet would have
+		uint32_t plan[kLeaves - 1], planDepth[kLeaves - 1], count = 0, height = 0;
+		double before = 0;
+		const double after = cost[full];
+		for (uint32_t i = 0; i < inners; i++) before += Area( n[inner[i]] );
+		plan[count] = full, planDepth[count++] = 0;
+		for (uint32_t k = 0; k < count; k++)
+		{
+			const uint32_t sets[2] = { part[plan[k]], plan[k] ^ part[plan[k]] };
+			for (const uint32_t c : sets)
+			{
+				if (c & ( c - 1 )) { plan[count] = c, planDepth[count++] = planDepth[k] + 1; continue; }
+				uint32_t i = 0;
+				while (!( c >> i & 1 )) i++;
+				slot[c] = leaf[i], height = std::max( height, planDepth[k] + 1 + n[leaf[i]].height );
+			}
+		}
+		if (!( before - after > minGain ) || depth + height > TINYBVH_MAX_DEPTH) return 0;  // (NaN: kept)
+		// rewrite in the treelet's slots (the root keeps its own and its parent); heights bottom-up
+		for (uint32_t k = 0; k < count; k++) slot[plan[k]] = inner[k];
+		for (uint32_t k = 0; k < count; k++)
+		{
+			Node& a = n[inner[k]];
+			a.left = slot[part[plan[k]]], a.right = slot[plan[k] ^ part[plan[k]]], a.triCount = 0;
+			a.aabbMin = lo[plan[k]], a.aabbMax = hi[plan[k]];
+			n[a.left].parent = n[a.right].parent = inner[k];
+		}
+		for (uint32_t k = count; k-- > 0;)
+		{
+			n[inner[k]].height = 1 + std::max( n[n[inner[k]].left].height, n[n[inner[k]].right].height );
+			if (stamp) stamp[inner[k]] = epoch;
+		}
+		for (uint32_t i = n[root].parent; i != kNoNode; i = n[i].parent)  // the heights above may change either way
+		{
+			const uint32_t h = 1 + std::max( n[n[i].left].height, n[n[i].right].height );
+			if (h == n[i].height) break;
+			n[i].height = h;
+			if (stamp) stamp[i] = epoch;
+		}
+		return before - after;
+	}
+	// One bottom-up pass: every interior node under root, after all nodes below it, as a treelet
+	// root (a rewrite only reuses slots below its root, which the pass has visited already). order:
+	// room for every slot. Returns the area decrease.
+	double Pass( uint32_t root, Visit* order, double minGain )
+	{
+		Visit stack[TINYBVH_MAX_DEPTH + 2];
+		uint32_t count = 0, sp = 0;
+		stack[sp++] = { root, 0 };
+		while (sp > 0)  // preorder; read backwards, every node comes after its descendants
+		{
+			const Visit it = stack[--sp];
+			const Node& a = n[it.node];
+			if (a.isLeaf()) continue;
+			order[count++] = it;
+			stack[sp++] = { a.right, it.depth + 1 }, stack[sp++] = { a.left, it.depth + 1 };
+		}
+		double gain = 0;
+		while (count > 0) --count, gain += Restructure( order[count].node, order[count].depth, minGain );
+		return gain;
 	}
 };
 
@@ -3617,18 +4024,32 @@ bool Maintenance::Optimize( BVH_Verbose& v, uint32_t iterations, bool extreme, O
 	r.n = v.bvhNode, r.root = 0;
 	r.heap = (Reinsertion::Candidate*)v.Allocate( ( (size_t)slots + 2 ) * sizeof( Reinsertion::Candidate ) );
 	Score* score = r.heap ? (Score*)v.Allocate( (size_t)slots * sizeof( Score ) ) : nullptr;
-	if (!score) { v.Free( r.heap ); return false; }
+	Treelet t;
+	t.n = v.bvhNode;
+	Treelet::Visit* order = score ? (Treelet::Visit*)v.Allocate( (size_t)slots * ( sizeof( Treelet::Visit ) + sizeof( uint32_t ) ) ) : nullptr;
+	if (!order) { v.Free( r.heap ), v.Free( score ); return false; }
+	t.stamp = r.stamp = (uint32_t*)( order + slots );
+	memset( t.stamp, 0, (size_t)slots * sizeof( uint32_t ) );
 	const float startSAH = v.SAHCost();
 	const double rootArea = std::max( (double)Reinsertion::Area( v.bvhNode[0] ), 1e-30 );
 	double cost = startSAH * rootArea / v.c_trav;  // in area units of c_trav (only those change)
 	const float invRoot = (float)( 1.0 / rootArea );
-	// Rounds: score the interior nodes by area inefficiency (M_sum * M_min * M_area of the paper),
-	// move the worst fraction, stop when a round gains less than 0.01% of the SAH.
-	// Measured on samurai_monastry (binned SAH 31.59): 2% per round reaches 26.34, 10% 25.80 (0.19 s),
-	// 25% with subtree moves 25.63 (1.2 s); all nodes every round converge to 25.59 (1.8 s).
-	const float fraction = extreme ? 0.25f : 0.1f;
+	// Rounds: a treelet pass over the whole tree, then score the interior nodes by area inefficiency
+	// (M_sum * M_min * M_area of Bittner et al.) and move the worst fraction; stop when a round gains
+	// less than 0.01% of the SAH. Measured on samurai_monastry (binned SAH 31.59, 1 thread, best of
+	// several runs, BVH::Optimize with CombineLeafs): reinsertion alone, 10% per round: 25.74
+	// (0.14 s); with the treelet passes, 10%: 25.61 (0.25 s), 15% (the default): 25.58 (0.27 s), 20%
+	// 25.57 (0.33 s); all nodes every round, extreme: 25.52 (2.2 s). Treelets of 9 or 10 leaves, a
+	// sweep-SAH start, or leaves split to single primitives first all end at 25.5 to 25.7: that is
+	// where these local moves converge on this scene (an exact optimum of every subtree of up to 12
+	// primitives would gain 0.03 more). The passes are cheap after the first because of the stamps.
+	const float fraction = extreme ? 0.25f : 0.15f;
 	for (uint32_t round = 0; round < iterations; round++)
 	{
+		const double minGain = 1e-7 * cost;
+		t.epoch = r.epoch = round + 1;
+		double gained = t.Pass( r.root, order, minGain );
+		cost -= gained;
 		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
 		stack[sp++] = r.root;
 		while (sp > 0)
@@ -3649,26 +4070,25 @@ bool Maintenance::Optimize( BVH_Verbose& v, uint32_t iterations, bool extreme, O
 		auto worse = []( const Score& a, const Score& b ) { return a.m > b.m || ( a.m == b.m && a.node < b.node ); };
 		std::nth_element( score, score + batch - 1, score + count, worse );
 		std::sort( score, score + batch, worse );
-		double gained = 0;
-		const double minGain = 1e-7 * cost;
+		double moved = 0;
 		for (uint32_t k = 0; k < batch; k++)
 		{
 			const uint32_t N = score[k].node;
-			gained += r.Move( N, minGain );
+			moved += r.Move( N, minGain );
 			if (!extreme) continue;
-			gained += r.MoveSubtree( N, minGain );
+			moved += r.MoveSubtree( N, minGain );
 			if (!v.bvhNode[N].isLeaf())
 			{
 				const uint32_t a = v.bvhNode[N].left, b = v.bvhNode[N].right;
-				gained += r.MoveSubtree( a, minGain ), gained += r.MoveSubtree( b, minGain );
+				moved += r.MoveSubtree( a, minGain ), moved += r.MoveSubtree( b, minGain );
 			}
 		}
-		cost -= gained;
+		cost -= moved, gained += moved;
 		if (progress && !progress( round + 1, iterations, (float)( cost * v.c_trav / rootArea ), userdata )) break;
 		if (gained < 1e-4 * cost) break;
 	}
 	RootToSlotZero( v.bvhNode, r.root );
-	v.Free( r.heap ), v.Free( score );
+	v.Free( r.heap ), v.Free( score ), v.Free( order );
 	v.aabbMin = v.bvhNode[0].aabbMin, v.aabbMax = v.bvhNode[0].aabbMax;
 	return true;
 }
@@ -4844,27 +5264,20 @@ template <uint32_t OCT> TINYBVH_INLINE int BoxPairAxes( const __m128 axis[3], co
 	return BoxPairNearFar( nearFar, q, tmax, d1, d2 );
 }
 
-// A BVH sibling pair, transposed to per-axis vectors; with a known octant the transpose's last
+// A BVH sibling pair, transposed to per-axis vectors; the octant being known, the transpose's last
 // shuffle puts the near plane first (one instruction, the same count as without the swap).
 template <uint32_t OCT> TINYBVH_INLINE int BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
+	static_assert( OCT < kAnyOctant, "BoxPair is instantiated per octant (WithOctant)" );
 	const float* p = &pair->aabbMin.x;
 	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
 	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );  // [min x, max x, min y, max y]
 	const __m128 ab1 = _mm_unpackhi_ps( A, B ), cd1 = _mm_unpackhi_ps( C, D );  // [min z, max z, -, -]
-	if constexpr (OCT == kAnyOctant)
-	{
-		const __m128 axis[3] = { _mm_movelh_ps( ab0, cd0 ), _mm_movehl_ps( cd0, ab0 ), _mm_movelh_ps( ab1, cd1 ) };
-		return BoxPairAxes<kAnyOctant>( axis, q, tmax, d1, d2 );
-	}
-	else
-	{
-		constexpr int X = OCT & 1 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
-		constexpr int Y = OCT & 2 ? _MM_SHUFFLE( 2, 3, 2, 3 ) : _MM_SHUFFLE( 3, 2, 3, 2 );
-		constexpr int Z = OCT & 4 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
-		const __m128 nearFar[3] = { _mm_shuffle_ps( ab0, cd0, X ), _mm_shuffle_ps( ab0, cd0, Y ), _mm_shuffle_ps( ab1, cd1, Z ) };
-		return BoxPairNearFar( nearFar, q, tmax, d1, d2 );
-	}
+	constexpr int X = OCT & 1 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
+	constexpr int Y = OCT & 2 ? _MM_SHUFFLE( 2, 3, 2, 3 ) : _MM_SHUFFLE( 3, 2, 3, 2 );
+	constexpr int Z = OCT & 4 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
+	const __m128 nearFar[3] = { _mm_shuffle_ps( ab0, cd0, X ), _mm_shuffle_ps( ab0, cd0, Y ), _mm_shuffle_ps( ab1, cd1, Z ) };
+	return BoxPairNearFar( nearFar, q, tmax, d1, d2 );
 }
 #endif
 
@@ -4928,29 +5341,30 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 	t = (R)tt, u = (R)( V / det ), v = (R)( W / det );
 	return true;
 }
-TINYBVH_INLINE bool IntersectTriangle( const bvhvec4& v0, const bvhvec4& v1, const bvhvec4& v2, const RayQuery& q,
-	float& t, float& u, float& v )
-{
-	return IntersectTriangleT( &v0.x, &v1.x, &v2.x, q, t, u, v );
-}
 
 // ==== [trav.bvh] ===================================================================================
-// One loop for every binary tree (BVH, BVH_SoA, BVH_Double), closest and any hit (ANY_HIT), any
-// primitive test and either precision R. A Tree says how its nodes are read:
+// One loop for every tree traced with the exact box and triangle tests: binary (BVH, BVH_SoA,
+// BVH_Double, BVH_Verbose) and wide (MBVH), closest and any hit (ANY_HIT), any primitive test and
+// either precision R. A Tree says how its nodes are read:
 //   Ref                         what the loop holds and stacks for a node
 //   Root( q, tmax, ref )        false if the ray misses the root box
 //   Leaf( ref, first, count )   true for a leaf over the primitive references first .. first + count
 //   Prim( i )                   the primitive of reference i
 //   Children( ref, q, tmax, c1, d1, c2, d2 )  both children with their entry distances (Miss<R>())
+//   Width                       only in a wide tree: children per node (> 2); its Children( ref, q,
+//                               tmax, push ) calls push( child, entry distance ) for each child entered
 // test( i, tmax ), for reference i, returns true on a hit closer than tmax, which it lowers (a
 // reference, not the primitive: BVH_SoA keeps its triangles in reference order). Ordered: the nearer
-// child first, the other pushed.
+// child first, the others pushed (wide: sorted, farthest deepest).
 
 template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry* stack, uint32_t& sp, Ref& node, const R tmax )
 {
 	while (sp > 0) if (stack[--sp].dist < tmax) { node = stack[sp].node; return true; }
 	return false;
 }
+// Children per node of a Tree: its Width where it declares one, else 2.
+template <class Tree, class = void> struct TreeWidth { static constexpr uint32_t value = 2; };
+template <class Tree> struct TreeWidth<Tree, std::void_t<decltype( Tree::Width )>> { static constexpr uint32_t value = Tree::Width; };
 
 template <bool ANY_HIT, class Tree, class Query, class R, class PrimTest>
 inline int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tmaxRef, PrimTest&& test, bool& found )
@@ -4965,8 +5379,10 @@ inline int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tmaxRef, Pr
 	Ref node;
 	if (!tree.Root( q, tmax, node )) return 1;
 	// The stack keeps each pushed node's entry distance: closest-hit queries skip popped nodes that
-	// start beyond the best hit found since they were pushed.
-	struct Entry { Ref node; R dist; } stack[TINYBVH_MAX_DEPTH + 1];
+	// start beyond the best hit found since they were pushed. A level leaves at most Width - 1
+	// entries (Width pushed, one popped); no tree is deeper than TINYBVH_MAX_DEPTH.
+	constexpr uint32_t W = TreeWidth<Tree>::value;
+	struct Entry { Ref node; R dist; } stack[TINYBVH_MAX_DEPTH * ( W - 1 ) + 1];
 	uint32_t sp = 0;
 	int32_t steps = 0;
 	while (true)
@@ -4983,24 +5399,51 @@ inline int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tmaxRef, Pr
 			if (!Pop( stack, sp, node, tmax )) break;
 			continue;
 		}
-		Ref c1, c2;  // descend
-		R d1, d2;
-		tree.Children( node, q, tmax, c1, d1, c2, d2 );
-		if (d2 < d1) std::swap( d1, d2 ), std::swap( c1, c2 );
-		if (d1 == Miss<R>())  // pop
+		if constexpr (W > 2)  // descend, wide: the children entered sorted onto the stack, the nearest popped
 		{
+			const uint32_t base = sp;
+			tree.Children( node, q, tmax, [&]( Ref c, R d ) {
+				uint32_t j = sp++;
+				while (j > base && stack[j - 1].dist < d) stack[j] = stack[j - 1], j--;
+				stack[j] = { c, d };
+			} );
 			if (!Pop( stack, sp, node, tmax )) break;
-			continue;
 		}
-		node = c1;
-		if (d2 != Miss<R>()) stack[sp++] = { c2, d2 };
+		else
+		{
+			Ref c1, c2;  // descend
+			R d1, d2;
+			tree.Children( node, q, tmax, c1, d1, c2, d2 );
+			if (d2 < d1) std::swap( d1, d2 ), std::swap( c1, c2 );
+			if (d1 == Miss<R>())  // pop
+			{
+				if (!Pop( stack, sp, node, tmax )) break;
+				continue;
+			}
+			node = c1;
+			if (d2 != Miss<R>()) stack[sp++] = { c2, d2 };
+		}
 	}
 	return steps;
 }
 
-// BVH (and BVH_Double, with Node = its node): a Ref is a node index; a leaf holds its primitive
-// range, an interior node the index of its child pair.
-template <class Node, class R, class Query> struct BinaryTree
+// Where a binary node keeps its links. PairLinks: BVH::BVHNode and BVH_Double::BVHNode, whose
+// leftFirst is the index of the child pair (interior) or the first primitive reference (leaf).
+// VerboseLinks: BVH_Verbose::BVHNode, children anywhere (left, right: the optimizer moves subtrees).
+struct PairLinks
+{
+	template <class Node> static TINYBVH_INLINE uint32_t First( const Node& n ) { return (uint32_t)n.leftFirst; }
+	template <class Node> static TINYBVH_INLINE void Children( const Node& n, uint32_t& c1, uint32_t& c2 ) { c1 = (uint32_t)n.leftFirst, c2 = c1 + 1; }
+};
+struct VerboseLinks
+{
+	static TINYBVH_INLINE uint32_t First( const BVH_Verbose::BVHNode& n ) { return n.firstTri; }
+	static TINYBVH_INLINE void Children( const BVH_Verbose::BVHNode& n, uint32_t& c1, uint32_t& c2 ) { c1 = n.left, c2 = n.right; }
+};
+
+// BVH, BVH_Double and BVH_Verbose (Node: their node; Links: where it keeps children and leaf
+// ranges): a Ref is a node index; both children get the slab test of BoxEntryT.
+template <class Node, class R, class Query, class Links = PairLinks> struct BinaryTree
 {
 	const Node* nodes;
 	const uint32_t* primIdx;
@@ -5008,17 +5451,18 @@ template <class Node, class R, class Query> struct BinaryTree
 	TINYBVH_INLINE bool Root( const Query& q, R tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != Miss<R>(); }
 	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const
 	{
-		first = (uint32_t)nodes[r].leftFirst, count = (uint32_t)nodes[r].triCount;
+		first = Links::First( nodes[r] ), count = (uint32_t)nodes[r].triCount;
 		return count > 0;
 	}
 	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
 	TINYBVH_INLINE void Children( Ref r, const Query& q, R tmax, Ref& c1, R& d1, Ref& c2, R& d2 ) const
 	{
-		c1 = (uint32_t)nodes[r].leftFirst, c2 = c1 + 1;
+		Links::Children( nodes[r], c1, c2 );
 		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
 	}
 };
-// The BVH, for rays of octant OCT (see WithOctant); BVHTree reads the signs at run time.
+typedef BinaryTree<BVH_Verbose::BVHNode, float, RayQuery, VerboseLinks> VerboseTree;
+// The BVH, for rays of octant OCT (see WithOctant): with SSE both children of the pair in one test.
 template <uint32_t OCT> struct BVHTreeT : BinaryTree<BVH::BVHNode, float, RayQuery>
 {
 #if TINYBVH_SSE
@@ -5030,15 +5474,6 @@ template <uint32_t OCT> struct BVHTreeT : BinaryTree<BVH::BVHNode, float, RayQue
 	}
 #endif
 };
-typedef BVHTreeT<kAnyOctant> BVHTree;
-
-template <bool ANY_HIT, class PrimTest>
-inline int32_t TraverseBVH( const BVH& bvh, const RayQuery& q, float& tmax, PrimTest&& test, bool& found )
-{
-	const uint32_t* primIdx = bvh.primIdx;  // test takes the primitive, TraverseTree gives the reference
-	return TraverseTree<ANY_HIT>( BVHTree{ { bvh.bvhNode, primIdx } }, q, tmax,
-		[&]( uint32_t ref, float& t ) { return test( primIdx[ref], t ); }, found );
-}
 
 // Vertex fetch for plain and indexed triangles.
 struct TriangleFetch
@@ -5158,24 +5593,6 @@ template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool 
 	return found;
 }
 
-} // namespace detail
-
-namespace detail {
-// BVH_Verbose for TraverseTree: a Ref is a node index; children at left and right.
-struct VerboseTree
-{
-	const BVH_Verbose::BVHNode* nodes;
-	const uint32_t* primIdx;
-	typedef uint32_t Ref;
-	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != kMiss; }
-	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = nodes[r].firstTri, count = nodes[r].triCount; return count > 0; }
-	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
-	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
-	{
-		c1 = nodes[r].left, c2 = nodes[r].right;
-		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
-	}
-};
 } // namespace detail
 
 // The member bvh answers for the primitive count and the custom-geometry callbacks (ConvertFrom
@@ -5842,104 +6259,43 @@ bool BVH_Double::Validate( std::string* reason ) const
 
 namespace detail {
 
-// MBVH: the reference wide traversal. Hit children are insertion-sorted onto the distance stack,
-// farthest deepest, so the nearest is taken next; the BVH's box and triangle tests, so the hits are
-// those of BVH::Intersect. An MBVHNode starts with the layout of a BVHNode (checked below).
-template <bool ANY_HIT, int M, class PrimTest>
-inline int32_t TraverseMBVH( const MBVH<M>& tree, const RayQuery& q, float& tmax, PrimTest&& test, bool& found )
+// MBVH: the reference wide traversal, TraverseTree over a wide Tree, with the BVH's box and
+// triangle tests and its custom-geometry callbacks (ClosestHit / AnyHit), so the hits are those of
+// BVH::Intersect. A Ref is a node index. An MBVHNode starts with the layout of a BVHNode.
+template <int M> struct MBVHTree
 {
 	typedef typename MBVH<M>::MBVHNode Node;
 	static_assert( offsetof( Node, aabbMin ) == offsetof( BVH::BVHNode, aabbMin ) && offsetof( Node, aabbMax ) == offsetof( BVH::BVHNode, aabbMax ), "MBVHNode must start like BVHNode" );
-	auto entry = [&]( const Node& n ) { return BoxEntry( reinterpret_cast<const BVH::BVHNode&>( n ), q, tmax ); };
-	const Node* nodes = tree.mbvhNode;
-	found = false;
-	if (entry( nodes[0] ) == kMiss) return 1;
-	struct Entry { uint32_t node; float dist; } stack[TINYBVH_MAX_DEPTH * M + 1];
-	uint32_t sp = 0, node = 0;
-	int32_t steps = 0;
-	while (true)
+	static constexpr uint32_t Width = M;
+	const Node* nodes;
+	const uint32_t* primIdx;
+	typedef uint32_t Ref;
+	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = 0; return BoxEntryT( &nodes[0].aabbMin.x, q, tmax ) != kMiss; }
+	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = nodes[r].firstTri, count = nodes[r].triCount; return count > 0; }
+	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+	template <class Push> TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Push&& push ) const
 	{
-		steps++;
-		const Node& n = nodes[node];
-		if (n.isLeaf())  // leaf
-		{
-			for (uint32_t i = 0; i < n.triCount; i++) if (test( tree.bvh.primIdx[n.firstTri + i], tmax ))
-			{
-				found = true;
-				if (ANY_HIT) return steps;
-			}
-			if (!Pop( stack, sp, node, tmax )) break;
-			continue;
-		}
-		const uint32_t base = sp;  // descend: sort the hit children onto the stack
+		const Node& n = nodes[r];
 		for (uint32_t i = 0; i < n.childCount; i++)
 		{
-			const float d = entry( nodes[n.child[i]] );
-			if (d == kMiss) continue;
-			uint32_t j = sp++;
-			while (j > base && stack[j - 1].dist < d) stack[j] = stack[j - 1], j--;
-			stack[j] = { n.child[i], d };
+			const float d = BoxEntryT( &nodes[n.child[i]].aabbMin.x, q, tmax );
+			if (d != kMiss) push( n.child[i], d );
 		}
-		if (!Pop( stack, sp, node, tmax )) break;
 	}
-	return steps;
-}
-
-// The triangle queries of every layout that keeps a BVH with vertices: closest hit into ray.hit,
-// any hit. traverse( q, tmax, test, found ) runs the layout's loop with the primitive test given.
-template <class Traverse> inline int32_t IntersectTriangles( const BVH& bvh, Ray& ray, Traverse&& traverse )
-{
-	RayQuery q;
-	// Custom geometry (no vertices) is not traced by these layouts: every ray misses.
-	if (!bvh.bvhNode || bvh.idxCount == 0 || !bvh.verts || !SetupQuery( ray, q )) return 0;
-	const TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
-	uint32_t bestPrim = 0;
-	float tmax = ray.hit.t, bu = 0, bv = 0;
-	bool found;
-	const int32_t steps = traverse( q, tmax, [&]( uint32_t prim, float& t ) {
-		const bvhvec4 *a, *b, *c;
-		fetch.Get( prim, a, b, c );
-		float u, v;
-		if (!IntersectTriangle( *a, *b, *c, q, t, u, v )) return false;
-		bestPrim = prim, bu = u, bv = v;
-		return true;
-	}, found );
-	if (found) StoreHit( ray, bestPrim, tmax, bu, bv );
-	return steps;
-}
-
-template <class Traverse> inline bool OccludedTriangles( const BVH& bvh, const Ray& ray, Traverse&& traverse )
-{
-	RayQuery q;
-	if (!bvh.bvhNode || bvh.idxCount == 0 || !bvh.verts || !SetupQuery( ray, q )) return false;
-	const TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
-	float tmax = ray.hit.t;
-	bool found;
-	traverse( q, tmax, [&]( uint32_t prim, float& t ) {
-		const bvhvec4 *a, *b, *c;
-		fetch.Get( prim, a, b, c );
-		float tt = t, u, v;
-		return IntersectTriangle( *a, *b, *c, q, tt, u, v );
-	}, found );
-	return found;
-}
+};
 
 } // namespace detail
 
 template <int M> int32_t MBVH<M>::Intersect( Ray& ray ) const
 {
 	if (!mbvhNode || usedNodes == 0) return 0;
-	return detail::IntersectTriangles( bvh, ray, [&]( const detail::RayQuery& q, float& tmax, auto&& test, bool& found ) {
-		return detail::TraverseMBVH<false>( *this, q, tmax, test, found );
-	} );
+	return detail::ClosestHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, detail::MBVHTree<M>{ mbvhNode, bvh.primIdx }, ray );
 }
 
 template <int M> bool MBVH<M>::IsOccluded( const Ray& ray ) const
 {
 	if (!mbvhNode || usedNodes == 0) return false;
-	return detail::OccludedTriangles( bvh, ray, [&]( const detail::RayQuery& q, float& tmax, auto&& test, bool& found ) {
-		return detail::TraverseMBVH<true>( *this, q, tmax, test, found );
-	} );
+	return detail::AnyHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, detail::MBVHTree<M>{ mbvhNode, bvh.primIdx }, ray );
 }
 
 template class MBVH<4>;

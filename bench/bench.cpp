@@ -10,6 +10,8 @@
 //   (rtcIntersect1 / rtcOccluded1 against BVH::Intersect / IsOccluded and their layout siblings).
 // - Timings: one untimed warm-up (the validation pass), then the best of --repeat passes, the systems
 //   interleaved inside every pass so that a slow moment of the machine hits them all alike.
+// - Builds are rebuilds on both sides: rtcBuildBVH reuses one RTCBVH, each tinybvh builder one BVH
+//   (rtcCommitScene builds a new scene each pass, as an application would).
 // - Embree with TBB applies the largest thread count of all live devices: the 1-thread device is
 //   released before the all-threads device is created.
 // - Quality: Embree's own BVH4/BVH8 topology is not accessible, so its SAH/EPO/RRS come from
@@ -73,6 +75,7 @@ struct Options
 	uint32_t rrsRays = 1u << 20;
 	uint32_t epoSample = 1;
 	uint32_t embreeLeaf = 32;
+	std::string layoutTree = "Build";      // the builder whose tree the layouts convert from
 	double maxMismatch = 0.001;
 	std::string commandLine;
 };
@@ -97,6 +100,7 @@ void PrintHelp( const char* argv0 )
 		"  --rrs-rays N         size of the representative ray set of the RRS metric (default 1048576)\n"
 		"  --epo-sample K       EPO over every K-th triangle (default 1: all)\n"
 		"  --embree-leaf N      rtcBuildBVH maxLeafSize 1..%d (default 32)\n"
+		"  --layout-tree B      the builder whose tree the layouts convert from (default Build)\n"
 		"  --max-mismatch F     fraction of rays per set that may disagree with Embree (default 0.001)\n"
 		"  --save-rays DIR      write each scene's rays to DIR/<scene>.rays\n"
 		"  --load-rays DIR      read them from there instead of generating them\n"
@@ -249,6 +253,8 @@ const BuilderEntry kBuilders[] = {
 	{ "BuildHQ", "SBVH, spatial splits", []( BVH& b, const tbx::Mesh& m ) { b.BuildHQ( m.tris.data(), m.triCount ); } },
 	{ "Build+Optimize", "binned SAH, then Optimize() (reinsertion)", []( BVH& b, const tbx::Mesh& m )
 		{ b.Build( m.tris.data(), m.triCount ); b.Optimize(); } },
+	{ "BuildHQ+Optimize", "SBVH, then Optimize() (the lowest SAH)", []( BVH& b, const tbx::Mesh& m )
+		{ b.BuildHQ( m.tris.data(), m.triCount ); b.Optimize(); } },
 };
 
 /// A layout made from the tree of BVH::Build: owns the converted object and says what it costs.
@@ -359,7 +365,7 @@ const std::vector<LayoutEntry> kLayouts = {
 
 struct SystemResult
 {
-	std::string name, kind, what;          // kind: embree, embree-tree, builder, layout
+	std::string name, kind, what;          // kind: embree, embree-tree, builder, layout, refit
 	double buildMs[2] = { NaN, NaN };      // 1 thread, all threads (layouts: conversion time in [0])
 	double nodes = NaN, bytes = NaN, sah = NaN, epo = NaN, rrs = NaN, rrsSteps = NaN, rrsTests = NaN;
 	double mrays[RAY_KINDS] = { NaN, NaN, NaN, NaN }, mraysMT[RAY_KINDS] = { NaN, NaN, NaN, NaN };
@@ -607,11 +613,15 @@ int RunScene( const std::string& spec, const Options& opt, unsigned threads, Sce
 		Progress( L, "tinybvh builds" );
 		double tbest[2][16];
 		for (auto& a : tbest) std::fill( a, a + 16, 1e30 );
+		// One BVH per builder and thread count, rebuilt every pass: a rebuild reuses its buffers, as
+		// Embree's rtcBuildBVH reuses its RTCBVH's (tb above) and as an engine rebuilding per frame does.
+		std::vector<std::unique_ptr<BVH>> rebuilt( 2 * builders.size() );
+		for (auto& r : rebuilt) r = std::make_unique<BVH>();
 		for (int pass = 0; pass <= opt.repeat; pass++)
 			for (size_t b = 0; b < builders.size() && b < 16; b++)
 				for (int ts = 0; ts < 2; ts++)
 				{
-					BVH bvh;
+					BVH& bvh = *rebuilt[2 * b + ts];
 					bvh.buildThreads = ts == 0 ? 1 : threads;
 					tbx::Timer t;
 					builders[b]->build( bvh, mesh );
@@ -658,12 +668,17 @@ int RunScene( const std::string& spec, const Options& opt, unsigned threads, Sce
 		s.bytes = (double)( treeNodes[k].size() * sizeof( BVH::BVHNode ) + treeIdx[k].size() * 4 );
 	}
 
-	// ---- layouts, converted from the tree of BVH::Build
-	const BVH* buildTree = nullptr;
-	for (size_t b = 0; b < builders.size(); b++) if (std::strcmp( builders[b]->name, "Build" ) == 0) buildTree = bvhs[b].get();
+	// ---- layouts, converted from the tree of --layout-tree (default Build; built here if that builder
+	// is not among --builders); Refit below always works on the Build tree
+	auto treeOf = [&]( const std::string& name, BVH& own ) -> const BVH* {
+		for (size_t b = 0; b < builders.size(); b++) if (name == builders[b]->name) return bvhs[b].get();
+		for (const BuilderEntry& e : kBuilders) if (name == e.name) own.buildThreads = threads, e.build( own, mesh );
+		return &own;
+	};
+	BVH ownBuild, ownLayoutTree;
+	const BVH* buildTree = treeOf( "Build", ownBuild );
+	const BVH* layoutTree = opt.layoutTree == "Build" ? buildTree : treeOf( opt.layoutTree, ownLayoutTree );
 	std::vector<std::unique_ptr<LayoutInstance>> layouts;
-	BVH ownBuild;
-	if (buildTree == nullptr) ownBuild.Build( mesh.tris.data(), mesh.triCount ), buildTree = &ownBuild;
 	std::vector<size_t> layoutSys;  // system index of each entry of layouts
 	for (const LayoutEntry& e : kLayouts)
 	{
@@ -673,12 +688,25 @@ int RunScene( const std::string& spec, const Options& opt, unsigned threads, Sce
 		SystemResult s;
 		s.name = std::string( "tinybvh " ) + e.name, s.kind = "layout", s.what = e.what;
 		std::string why;
-		s.buildMs[0] = BestMs( opt.repeat, [&] { inst.reset(); }, [&] { inst = e.make( *buildTree, &why ); } );
+		s.buildMs[0] = BestMs( opt.repeat, [&] { inst.reset(); }, [&] { inst = e.make( *layoutTree, &why ); } );
 		if (!inst) { Fail( res, s, "conversion failed: " + why ); sys.push_back( s ); continue; }
 		s.bytes = inst->bytes ? (double)inst->bytes : NaN;
 		sys.push_back( s );
 		layoutSys.push_back( sys.size() - 1 );
 		layouts.push_back( std::move( inst ) );
+	}
+
+	// ---- Refit of the Build tree, one thread (it is one reverse pass). Unmoved vertices do the same
+	// work as moved ones: every node is recomputed either way.
+	{
+		SystemResult s;
+		s.name = "tinybvh Build+Refit", s.kind = "refit", s.what = "BVH::Refit() of the Build tree, 1 thread";
+		BVH refitted = *buildTree;
+		s.buildMs[0] = BestMs( 4 * opt.repeat, [] {}, [&] { refitted.Refit(); } );
+		std::string why;
+		if (!refitted.Refit()) Fail( res, s, std::string( "Refit(): " ) + refitted.LastError() );
+		else if (!refitted.Validate( &why )) Fail( res, s, "Validate() after Refit(): " + why );
+		sys.push_back( s );
 	}
 
 	// ---- tracers; Embree HIGH is the reference
@@ -840,13 +868,13 @@ void PrintScene( const SceneResult& r, const Options& opt, unsigned threads )
 	std::printf( ", %u RRS rays; load average now %s ===\n", r.rrsRays, LoadAverage().c_str() );
 	std::printf( "build: best of %d after a warm-up; x = speed relative to Embree HIGH (rtcCommitScene), > 1 faster.\n"
 		"quality: SAH, EPO and RRS by the bench's own code with tinybvh's formula (C_TRAV %g, C_INT %g); x = value\n"
-		"relative to Embree BuildBVH HIGH (binary, spatial splits), < 1 better. Layouts: conversion time from Build.\n",
-		opt.repeat, (double)C_TRAV, (double)C_INT );
+		"relative to Embree BuildBVH HIGH (binary, spatial splits), < 1 better. Layouts: conversion time from %s; Build+Refit: Refit() of the Build tree.\n",
+		opt.repeat, (double)C_TRAV, (double)C_INT, opt.layoutTree.c_str() );
 	std::printf( "%-30s %10s %6s %10s %6s %9s %10s %8s %6s %8s %6s %8s %6s\n", "system", "ms 1T", "x", ( "ms " + std::to_string( threads ) + "T" ).c_str(), "x",
 		"nodes", "KiB", "SAH", "x", "EPO", "x", "RRS", "x" );
 	for (const SystemResult& s : r.systems)
 	{
-		const bool layout = s.kind == "layout";  // a conversion time: no ratio to a build
+		const bool layout = s.kind == "layout" || s.kind == "refit";  // a conversion or refit time: no ratio to a build
 		std::printf( "%-30s %s %s %s %s %s %s %s %s %s %s %s %s\n", s.name.c_str(), Fixed( s.buildMs[0], 2, 10 ).c_str(),
 			Fixed( layout ? NaN : BuildRatio( s.buildMs[0], eh.buildMs[0] ), 2, 6 ).c_str(), Fixed( s.buildMs[1], 2, 10 ).c_str(),
 			Fixed( BuildRatio( s.buildMs[1], eh.buildMs[1] ), 2, 6 ).c_str(), Fixed( s.nodes, 0, 9 ).c_str(),
@@ -924,6 +952,7 @@ std::vector<Record> Records( const std::vector<SceneResult>& all, unsigned threa
 				if (!std::isnan( v ) && v < 1e29) out.push_back( { r.label, s.name, s.kind, metric, th, v, ratio } );
 			};
 			if (s.kind == "layout") add( "convert_ms", 1, s.buildMs[0], NaN );
+			else if (s.kind == "refit") add( "refit_ms", 1, s.buildMs[0], NaN );
 			else add( "build_ms", 1, s.buildMs[0], BuildRatio( s.buildMs[0], eh.buildMs[0] ) );
 			add( "build_ms", threads, s.buildMs[1], BuildRatio( s.buildMs[1], eh.buildMs[1] ) );
 			add( "nodes", 0, s.nodes, NaN );
@@ -1018,8 +1047,9 @@ bool WriteMarkdown( const std::string& file, const std::vector<SceneResult>& all
 		get( "isa" ).c_str(), get( "hardware_threads" ).c_str(), get( "date" ).c_str(), get( "compiler" ).c_str(),
 		get( "build_type" ).c_str(), get( "cxx_flags" ).c_str(), get( "isa_flags" ).c_str(),
 		( "tinybvh " + get( "tinybvh" ) + ", Embree " + get( "embree" ) ).c_str(), get( "command" ).c_str() );
-	std::fprintf( f, "Build ms (x: speed relative to Embree HIGH; layouts: conversion ms from the Build tree); SAH, EPO, "
-		"RRS (the bench's formulas for every tree); MRays/s on 1 thread (x: relative to Embree HIGH). Best of %d.\n", opt.repeat );
+	std::fprintf( f, "Build ms (x: speed relative to Embree HIGH; layouts: conversion ms from the %s tree; Build+Refit: Refit() ms of the "
+		"Build tree); SAH, EPO, RRS (the bench's formulas for every tree); MRays/s on 1 thread (x: relative to Embree HIGH). Best of %d.\n",
+		opt.layoutTree.c_str(), opt.repeat );
 	for (const SceneResult& r : all)
 	{
 		const SystemResult& eh = EmbreeHigh( r );
@@ -1040,7 +1070,7 @@ bool WriteMarkdown( const std::string& file, const std::vector<SceneResult>& all
 		for (const SystemResult& s : r.systems)
 		{
 			std::fprintf( f, "| %s%s | %s | %s | %s | %s | %s |", s.name.c_str(), s.valid ? "" : " (INVALID)",
-				cell( s.buildMs[0], 1, s.kind == "layout" ? NaN : BuildRatio( s.buildMs[0], eh.buildMs[0] ) ).c_str(),
+				cell( s.buildMs[0], s.kind == "refit" ? 3 : 1, s.kind == "layout" || s.kind == "refit" ? NaN : BuildRatio( s.buildMs[0], eh.buildMs[0] ) ).c_str(),
 				cell( s.buildMs[1], 1, BuildRatio( s.buildMs[1], eh.buildMs[1] ) ).c_str(), cell( s.sah, 1, NaN ).c_str(),
 				cell( s.epo, 1, NaN ).c_str(), cell( s.rrs, 1, NaN ).c_str() );
 			for (int k = 0; k < RAY_KINDS; k++)
@@ -1117,6 +1147,7 @@ bool ParseArgs( int argc, char** argv, Options& opt, bool* help )
 		else if (a == "--rrs-rays") { if (!number( i, 0, 1 << 26, d )) return false; opt.rrsRays = (uint32_t)d, rrs = true; }
 		else if (a == "--epo-sample") { if (!number( i, 1, 1e9, d )) return false; opt.epoSample = (uint32_t)d, epo = true; }
 		else if (a == "--embree-leaf") { if (!number( i, 1, RTC_BUILD_MAX_PRIMITIVES_PER_LEAF, d )) return false; opt.embreeLeaf = (uint32_t)d; }
+		else if (a == "--layout-tree") { const char* v = value( i ); if (!v) return false; opt.layoutTree = v; }
 		else if (a == "--max-mismatch") { if (!number( i, 0, 1, d )) return false; opt.maxMismatch = d; }
 		else if (a == "--csv") { const char* v = value( i ); if (!v) return false; opt.csv = v; }
 		else if (a == "--json") { const char* v = value( i ); if (!v) return false; opt.json = v; }
@@ -1156,6 +1187,9 @@ bool ParseArgs( int argc, char** argv, Options& opt, bool* help )
 		for (const BuilderEntry& e : kBuilders) known = known || b == e.name;
 		if (!known) { std::fprintf( stderr, "--builders: unknown builder '%s' (see --help)\n", b.c_str() ); return false; }
 	}
+	bool treeKnown = false;
+	for (const BuilderEntry& e : kBuilders) treeKnown = treeKnown || opt.layoutTree == e.name;
+	if (!treeKnown) { std::fprintf( stderr, "--layout-tree: unknown builder '%s' (see --help)\n", opt.layoutTree.c_str() ); return false; }
 	for (const std::string& l : opt.layouts)
 	{
 		bool known = false;

@@ -94,5 +94,10 @@ if(TINYBVH_HAVE_OPENCL)
                    ${CMAKE_COMMAND} "-DEXPECT_REGEX=skipped: no OpenCL device"
                    -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake -- $<TARGET_FILE:gpu_pt> --width 8 --height 8
                    --out ${CMAKE_CURRENT_BINARY_DIR}/never_written.png)
-  set_tests_properties(example_gpu_pt_missing_scene example_gpu_pt_no_device PROPERTIES LABELS "examples;kernels" TIMEOUT 120)
+  # A bad command line: the reason and the usage, exit code 2 (before any OpenCL device is looked for).
+  add_test(NAME example_gpu_pt_bad_option
+           COMMAND ${CMAKE_COMMAND} "-DEXPECT_REGEX=unknown option --no-such-option.*usage: gpu_pt"
+                   -P ${PROJECT_SOURCE_DIR}/cmake/expect_failure.cmake -- $<TARGET_FILE:gpu_pt> --no-such-option)
+  set_tests_properties(example_gpu_pt_missing_scene example_gpu_pt_no_device example_gpu_pt_bad_option PROPERTIES
+    LABELS "examples;kernels" TIMEOUT 120)
 endif()

@@ -514,3 +514,62 @@ TEST( BuildersOddInput, ManyIdenticalAndNestedTriangles )
 }
 
 } // namespace
+
+// ---- BuildHQ's object splits are the full sweep's ------------------------------------------------------
+
+namespace
+{
+
+// The same nodes (boxes, counts, interior links) and the same primitives, in order, in every leaf;
+// leaf offsets may differ (BuildHQ numbers its leaves in node order, the full sweep by range).
+bool SameTreeAndLeaves( const BVH& a, const BVH& b, std::string* why )
+{
+	if (a.usedNodes != b.usedNodes || a.idxCount != b.idxCount)
+	{
+		*why = "usedNodes " + std::to_string( a.usedNodes ) + " vs " + std::to_string( b.usedNodes ) + ", idxCount " +
+			std::to_string( a.idxCount ) + " vs " + std::to_string( b.idxCount );
+		return false;
+	}
+	for (uint32_t i = 0; i < a.usedNodes; i++) if (i != 1)
+	{
+		const BVH::BVHNode &x = a.bvhNode[i], &y = b.bvhNode[i];
+		const bool same = memcmp( &x.aabbMin, &y.aabbMin, sizeof( bvhvec3 ) ) == 0 && memcmp( &x.aabbMax, &y.aabbMax, sizeof( bvhvec3 ) ) == 0 &&
+			x.triCount == y.triCount && ( x.isLeaf() ? memcmp( a.primIdx + x.leftFirst, b.primIdx + y.leftFirst, x.triCount * sizeof( uint32_t ) ) == 0
+			: x.leftFirst == y.leftFirst );
+		if (!same) { *why = "node " + std::to_string( i ) + " differs"; return false; }
+	}
+	return true;
+}
+
+} // namespace
+
+TEST( Builders, SpatialSplitsWithoutBudgetGiveTheFullSweepTree )
+{
+	// With hqSlack 0 BuildHQ can make no spatial split; its object splits are the exact sweep of
+	// [build.sweep] over the same sorted lists, so it must build the full-sweep tree node for node.
+	for (const char* name : { "legocar", "bunny_lowres" })
+	{
+		TBT_LOAD_SCENE( mesh, name );
+		BVH sweep, hq;
+		sweep.useFullSweep = true;
+		sweep.Build( mesh.tris.data(), mesh.triCount );
+		hq.hqSlack = 0;
+		hq.BuildHQ( mesh.tris.data(), mesh.triCount );
+		ASSERT_TRUE( Valid( hq ) ) << name;
+		std::string why;
+		EXPECT_TRUE( SameTreeAndLeaves( sweep, hq, &why ) ) << name << ": " << why;
+		// with a budget, spatial splits are extra options: the SBVH is cheaper still
+		BVH sbvh;
+		sbvh.BuildHQ( mesh.tris.data(), mesh.triCount );
+		ASSERT_TRUE( Valid( sbvh ) ) << name;
+		EXPECT_LT( sbvh.SAHCost(), sweep.SAHCost() ) << name;
+	}
+	const tbt::Shape soup = tbt::RandomSoup( 3000, 0.3f, 7 );
+	const std::vector<float> f = soup.Flat4();
+	BVH sweep, hq;
+	sweep.useFullSweep = true, hq.hqSlack = 0;
+	sweep.Build( (const bvhvec4*)f.data(), soup.TriCount() );
+	hq.BuildHQ( (const bvhvec4*)f.data(), soup.TriCount() );
+	std::string why;
+	EXPECT_TRUE( SameTreeAndLeaves( sweep, hq, &why ) ) << "random soup: " << why;
+}

@@ -188,13 +188,19 @@ TEST( Memory, BuildRebuildDestroyLeaveNothing )
 		const size_t liveAfterFirst = a.Live(), bytesAfterFirst = a.LiveBytes();
 		const void* nodes = bvh.bvhNode;
 		const void* idx = bvh.primIdx;
-		// rebuild, same size: the buffers are reused
+		// rebuild, same size: the buffers are reused; from this second build on the BVH also keeps
+		// its build scratch (2 node slots per primitive), so a third build allocates nothing
 		bvh.Build( teapot.tris.data(), teapot.triCount );
 		ASSERT_TRUE( tbt::ValidBVH( bvh ) );
-		EXPECT_EQ( a.Live(), liveAfterFirst );
-		EXPECT_EQ( a.LiveBytes(), bytesAfterFirst );
+		EXPECT_EQ( a.Live(), liveAfterFirst + 1 );
+		EXPECT_EQ( a.LiveBytes(), bytesAfterFirst + 2 * (size_t)teapot.triCount * sizeof( BVH::BVHNode ) );
 		EXPECT_EQ( (const void*)bvh.bvhNode, nodes ) << "rebuilding at the same size reallocated the nodes";
 		EXPECT_EQ( (const void*)bvh.primIdx, idx ) << "rebuilding at the same size reallocated primIdx";
+		const size_t allocsAfterSecond = a.allocs, liveAfterSecond = a.Live();
+		bvh.Build( teapot.tris.data(), teapot.triCount );
+		EXPECT_EQ( a.allocs, allocsAfterSecond ) << "a third build at the same size allocated";
+		EXPECT_EQ( a.Live(), liveAfterSecond );
+		ASSERT_TRUE( tbt::ValidBVH( bvh ) );  // (Validate allocates its own scratch)
 		// grow, shrink, other forms, empty
 		bvh.Build( lego.tris.data(), lego.triCount );
 		ASSERT_TRUE( tbt::ValidBVH( bvh ) );

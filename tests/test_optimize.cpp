@@ -373,4 +373,89 @@ TEST( EPO, BetterTreesHaveLowerEPO )
 	EXPECT_NEAR( binned.EPOCost(), estimate, 0.05 * estimate );
 }
 
+// ---- treelet restructuring (Karras, Aila 2013): the pass Optimize alternates with reinsertion ----
+
+// Rounds of the optimiser one call at a time (each call: one treelet pass, then one reinsertion
+// round): each call keeps the tree valid (links, heights, depth) and never raises the SAH.
+float OneRoundAtATime( BVH_Verbose& v, int calls )
+{
+	float last = v.SAHCost();
+	for (int call = 0; call < calls; call++)
+	{
+		EXPECT_TRUE( v.Optimize( 1 ) ) << v.LastError();
+		std::string why;
+		EXPECT_TRUE( v.Validate( &why ) ) << why << " after call " << call;
+		const float now = v.SAHCost();
+		EXPECT_LE( now, last ) << "call " << call;
+		last = now;
+	}
+	return last;
+}
+
+class SceneTreelet : public ::testing::TestWithParam<std::string>
+{
+};
+
+TEST_P( SceneTreelet, RoundsNeverRaiseSAHAndKeepAnswers )
+{
+	TBT_LOAD_SCENE( mesh, GetParam() );
+	const uint32_t rays = mesh.triCount > 50000 ? 5000 : 20000;
+	BVH bvh;
+	bvh.Build( mesh.tris.data(), mesh.triCount );
+	const float built = bvh.SAHCost();
+	BVH_Verbose v;
+	ASSERT_TRUE( v.ConvertFrom( bvh ) );
+	EXPECT_LT( OneRoundAtATime( v, 4 ), built ) << "no gain at all on a real scene";
+	EXPECT_TRUE( tbt::MatchesOracle( v, mesh.tris, rays, 61 ) );
+	// the whole optimiser: a packed tree that traces like brute force, and the same tree every time
+	BVH a( bvh ), b( bvh );
+	ASSERT_TRUE( a.Optimize() ) << a.LastError();
+	ASSERT_TRUE( b.Optimize() ) << b.LastError();
+	EXPECT_LT( a.SAHCost(), built );
+	ASSERT_TRUE( tbt::ValidBVH( a ) );
+	EXPECT_TRUE( tbt::MatchesOracle( a, mesh.tris, rays, 62 ) );
+	ASSERT_EQ( a.usedNodes, b.usedNodes );
+	ASSERT_EQ( a.idxCount, b.idxCount );
+	EXPECT_EQ( memcmp( a.bvhNode, b.bvhNode, a.usedNodes * sizeof( BVH::BVHNode ) ), 0 ) << "not deterministic";
+	EXPECT_EQ( memcmp( a.primIdx, b.primIdx, a.idxCount * sizeof( uint32_t ) ), 0 );
+}
+
+INSTANTIATE_TEST_SUITE_P( Scenes, SceneTreelet, ::testing::Values( "teapot", "legocar", "dragon_lowres", "samurai_monastry" ) );
+
+// n triangles at geometrically growing x (ratio per step): deep, chain-like trees
+std::vector<bvhvec4> GeometricChain( uint32_t n, float ratio )
+{
+	std::vector<bvhvec4> tris;
+	float x = 1;
+	for (uint32_t i = 0; i < n; i++, x *= ratio) tris.insert( tris.end(), { bvhvec4( x, 0, 0, 0 ), bvhvec4( x * 1.1f, 0, 0, 0 ), bvhvec4( x, x * 0.1f, 0, 0 ) } );
+	return tris;
+}
+
+// Built, optimised one round at a time as a verbose tree and then as a BVH: never a higher SAH,
+// valid, within TINYBVH_MAX_DEPTH, and (oracle) the answers of brute force.
+void CheckOddTree( const std::vector<bvhvec4>& tris, bool extreme, bool oracle )
+{
+	BVH bvh;
+	bvh.Build( tris.data(), (uint32_t)( tris.size() / 3 ) );
+	BVH_Verbose v;
+	ASSERT_TRUE( v.ConvertFrom( bvh ) );
+	OneRoundAtATime( v, 3 );
+	const float before = bvh.SAHCost();
+	ASSERT_TRUE( bvh.Optimize( 10, extreme ) ) << bvh.LastError();
+	EXPECT_LE( bvh.SAHCost(), before );
+	EXPECT_TRUE( tbt::ValidBVH( bvh ) );
+	EXPECT_LE( tbt::WalkTree( bvh ).maxDepth, (uint32_t)TINYBVH_MAX_DEPTH );
+	if (oracle) { EXPECT_TRUE( tbt::MatchesOracle( bvh, tris, 5000, 63 ) ); }
+}
+
+TEST( Treelet, OddInput )
+{
+	std::vector<bvhvec4> same;  // coincident triangles: every box equal, nothing to gain
+	for (int i = 0; i < 200; i++) same.insert( same.end(), { bvhvec4( 0, 0, 0, 0 ), bvhvec4( 1, 0, 0, 0 ), bvhvec4( 0, 1, 0, 0 ) } );
+	CheckOddTree( same, false, false );
+	CheckOddTree( GeometricChain( 120, 1.4f ), true, true );
+	// coordinates up to 1e36: areas overflow float (inf - inf once raised the SAH here)
+	CheckOddTree( GeometricChain( 500, 1.18f ), false, false );
+}
+
 } // namespace

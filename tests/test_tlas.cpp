@@ -8,6 +8,7 @@
 
 #include "hits.h"
 #include "shapes.h"
+#include "spheres.h"
 #include "test_common.h"
 
 using namespace tinybvh;
@@ -137,6 +138,20 @@ Scene MakeScene( uint32_t n, const std::vector<const std::vector<bvhvec4>*>& tri
 	return s;
 }
 
+// One BVH over tris as the only BLAS and n random instances of it (MakeScene); the TLAS is left to
+// the test, which may edit the instances first.
+struct OneBLAS
+{
+	BVH blas;
+	BVHBase* list[1] = { &blas };
+	Scene scene;
+	OneBLAS( const std::vector<bvhvec4>& tris, uint32_t n, uint64_t seed, float spread ) : scene( MakeScene( n, { &tris }, seed, spread ) )
+	{
+		blas.Build( tris.data(), (uint32_t)tris.size() / 3 );
+	}
+	OneBLAS( const OneBLAS& ) = delete;  // list points at this blas
+};
+
 std::vector<bvhvec4> ToVec4( const std::vector<float>& f )
 {
 	std::vector<bvhvec4> v( f.size() / 4 );
@@ -192,12 +207,10 @@ TEST( TLAS, TenThousandInstances )
 	tbt::Shape cube = tbt::GridCube( 1 );  // 12 triangles
 	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
 	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
-	BVH blas;
-	blas.Build( tris.data(), (uint32_t)tris.size() / 3 );
-	BVHBase* list[1] = { &blas };
-	Scene s = MakeScene( 10000, { &tris }, 5, 60 );
+	OneBLAS cubes( tris, 10000, 5, 60 );
+	Scene& s = cubes.scene;
 	BVH tlas;
-	tlas.Build( s.inst.data(), 10000, list, 1 );
+	tlas.Build( s.inst.data(), 10000, cubes.list, 1 );
 	EXPECT_STREQ( tlas.LastError(), "" );
 	EXPECT_TRUE( tbt::ValidBVH( tlas, nullptr, false ) );
 	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 6000 ), 11 ) );
@@ -206,13 +219,11 @@ TEST( TLAS, TenThousandInstances )
 TEST( TLAS, Masks )
 {
 	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
-	BVH blas;
-	blas.Build( bunny.tris.data(), bunny.triCount );
-	BVHBase* list[1] = { &blas };
-	Scene all = MakeScene( 16, { &bunny.tris }, 21, 4 );
+	OneBLAS bunnies( bunny.tris, 16, 21, 4 );
+	Scene& all = bunnies.scene;
 	for (uint32_t i = 0; i < 16; i++) all.inst[i].mask = ( i & 1 ) ? 0x2u : 0x1u;
 	BVH tlas;
-	tlas.Build( all.inst.data(), 16, list, 1 );
+	tlas.Build( all.inst.data(), 16, bunnies.list, 1 );
 	for (uint32_t rayMask : { 1u, 2u })
 	{
 		SCOPED_TRACE( "ray mask " + std::to_string( rayMask ) );
@@ -265,10 +276,9 @@ TEST( TLAS, EmptyBLASAndEmptyTLAS )
 TEST( TLAS, SingularAndBadInstancesRejected )
 {
 	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
-	BVH blas;
-	blas.Build( bunny.tris.data(), bunny.triCount );
-	BVHBase* list[1] = { &blas };
-	Scene s = MakeScene( 2, { &bunny.tris }, 8, 1 );
+	OneBLAS bunnies( bunny.tris, 2, 8, 1 );
+	BVH& blas = bunnies.blas;
+	Scene& s = bunnies.scene;
 	BLASInstance flat( 0 ), nan( 0 ), badIdx( 5 ), projective( 0 );
 	flat.transform[10] = 0;  // z scale 0: singular
 	nan.transform[3] = std::nanf( "" );
@@ -279,7 +289,7 @@ TEST( TLAS, SingularAndBadInstancesRejected )
 	EXPECT_FALSE( projective.Update( &blas ) );
 	EXPECT_FALSE( badIdx.Update( nullptr ) );
 	BVH tlas;
-	tlas.Build( s.inst.data(), (uint32_t)s.inst.size(), list, 1 );
+	tlas.Build( s.inst.data(), (uint32_t)s.inst.size(), bunnies.list, 1 );
 	EXPECT_NE( std::string( tlas.LastError() ).find( "4 instance(s) left out (first: 2)" ), std::string::npos ) << tlas.LastError();
 	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 10000 ), 5 ) );  // only the two good ones
 	// Update's inverse really inverts
@@ -296,46 +306,15 @@ TEST( TLAS, SingularAndBadInstancesRejected )
 }
 
 #ifndef NO_CUSTOM_GEOMETRY
-namespace
-{
-// Spheres as custom geometry: centre xyz, radius w.
-std::vector<bvhvec4> g_spheres;
-void SphereBox( const unsigned i, bvhvec3& bmin, bvhvec3& bmax )
-{
-	const bvhvec4& s = g_spheres[i];
-	bmin = bvhvec3( s.x - s.w, s.y - s.w, s.z - s.w ), bmax = bvhvec3( s.x + s.w, s.y + s.w, s.z + s.w );
-}
-// Ray/sphere for a ray whose D need not be unit length (in a TLAS it is in object space).
-bool SphereT( const Ray& ray, unsigned i, float& t )
-{
-	const bvhvec4& s = g_spheres[i];
-	const bvhvec3 oc = ray.O - bvhvec3( s );
-	const float a = tinybvh_dot( ray.D, ray.D ), b = tinybvh_dot( oc, ray.D ), c = tinybvh_dot( oc, oc ) - s.w * s.w;
-	const float disc = b * b - a * c;
-	if (disc < 0) return false;
-	const float q = std::sqrt( disc ), t0 = ( -b - q ) / a, t1 = ( -b + q ) / a;
-	t = t0 > 0 ? t0 : t1;
-	return t > 0 && t < ray.hit.t;
-}
-bool SphereIntersect( Ray& ray, const unsigned i )
-{
-	float t;
-	if (!SphereT( ray, i, t )) return false;
-	ray.hit.t = t, ray.hit.u = ray.hit.v = 0, ray.hit.prim = i;
-	return true;
-}
-bool SphereOccluded( const Ray& ray, const unsigned i ) { float t; return SphereT( ray, i, t ); }
-} // namespace
-
 TEST( TLAS, CustomGeometryMixedWithTriangles )
 {
 	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
 	tbt::Rng rng( 4 );
-	g_spheres.clear();
-	for (int i = 0; i < 50; i++) g_spheres.push_back( bvhvec4( rng.Range( -2, 2 ), rng.Range( -2, 2 ), rng.Range( -2, 2 ), rng.Range( 0.05f, 0.3f ) ) );
+	std::vector<bvhvec4>& sphereList = tbx::Spheres();
+	sphereList.clear();
+	for (int i = 0; i < 50; i++) sphereList.push_back( bvhvec4( rng.Range( -2, 2 ), rng.Range( -2, 2 ), rng.Range( -2, 2 ), rng.Range( 0.05f, 0.3f ) ) );
 	BVH spheres, tris;
-	spheres.Build( SphereBox, (uint32_t)g_spheres.size() );
-	spheres.customIntersect = SphereIntersect, spheres.customIsOccluded = SphereOccluded;
+	tbx::BuildSpheres( spheres );
 	tris.Build( bunny.tris.data(), bunny.triCount );
 	BVHBase* list[2] = { &tris, &spheres };
 	BLASInstance inst[3] = { BLASInstance( 0 ), BLASInstance( 1 ), BLASInstance( 1 ) };
@@ -354,16 +333,14 @@ TEST( TLAS, CustomGeometryMixedWithTriangles )
 		Ray ray( O, T - O );
 		float best = 1e30f;
 		uint32_t bestInst = ~0u, bestPrim = 0;
-		for (uint32_t j = 1; j < 3; j++) for (uint32_t i = 0; i < g_spheres.size(); i++)
+		for (uint32_t j = 1; j < 3; j++) for (uint32_t i = 0; i < sphereList.size(); i++)
 		{
 			const float sc = inst[j].transform[0];
-			const bvhvec4 s = g_spheres[i];
-			g_spheres.push_back( bvhvec4( s.x * sc + inst[j].transform[3], s.y * sc + inst[j].transform[7], s.z * sc, s.w * sc ) );
+			const bvhvec4 s = sphereList[i], world( s.x * sc + inst[j].transform[3], s.y * sc + inst[j].transform[7], s.z * sc, s.w * sc );
 			Ray w = ray;
 			w.hit.t = best;
 			float t;
-			if (SphereT( w, (unsigned)g_spheres.size() - 1, t )) best = t, bestInst = j, bestPrim = i;
-			g_spheres.pop_back();
+			if (tbx::SphereHit( world, w, t )) best = t, bestInst = j, bestPrim = i;
 		}
 		tbt::ORay o = tbt::MakeORay( O.x, O.y, O.z, ray.D.x, ray.D.y, ray.D.z, false );
 		tbt::OHit th;
@@ -487,12 +464,10 @@ TEST( TLAS, DoubleTLASAtLargeOffset )
 	BVH_Double blasD, emptyD;
 	ASSERT_TRUE( blasD.Build( dv.data(), bunny.triCount ) );
 	emptyD.Build( dv.data(), 0 );
-	BVH blasF;
-	blasF.Build( bunny.tris.data(), bunny.triCount );
-	BVHBase* listF[1] = { &blasF };
+	OneBLAS floats( bunny.tris, 9, 31, 0.6f );  // the reference, at the origin
+	Scene& s = floats.scene;
 	BVH_Double* listD[2] = { &blasD, &emptyD };
 	const double offset = 1e7;
-	Scene s = MakeScene( 9, { &bunny.tris }, 31, 0.6f );
 	std::vector<BLASInstanceEx> instD( 10 );
 	for (uint32_t i = 0; i < 9; i++)
 	{
@@ -501,7 +476,7 @@ TEST( TLAS, DoubleTLASAtLargeOffset )
 	}
 	instD[9].blasIdx = 1;  // an empty BLAS
 	BVH tlasF;
-	tlasF.Build( s.inst.data(), 9, listF, 1 );
+	tlasF.Build( s.inst.data(), 9, floats.list, 1 );
 	BVH_Double tlasD;
 	ASSERT_TRUE( tlasD.Build( instD.data(), 10, listD, 2 ) );
 	EXPECT_STREQ( tlasD.LastError(), "" );

@@ -2,7 +2,8 @@
 // tests) and BVH4_CPU, BVH8_CPU (SIMD nodes, float Moeller-Trumbore leaves). Every layout over every
 // builder on every shared scene is checked ray by ray against the plain BVH it was made from and
 // against the brute-force oracle; plus deep trees, NaN / zero / axis-parallel rays, tiny scenes whose
-// leaves have empty lanes, refit, optimize, save / load and custom geometry.
+// leaves have empty lanes, refit, optimize, save / load and custom geometry (MBVH: traced through
+// the callbacks, as the BVH; the CPU layouts refuse it).
 //
 // Tolerance: MBVH must agree with the BVH on every ray (same box and triangle tests; on an exact tie
 // between two triangles the prim may differ, t may not). The CPU layouts use a float triangle test,
@@ -13,6 +14,7 @@
 #include <limits>
 
 #include "shapes.h"
+#include "spheres.h"
 #include "test_common.h"
 
 namespace
@@ -468,8 +470,48 @@ TEST( Wide, CustomGeometryIsRefusedWithAMessage )
 	tinybvh::Ray r( bvhvec3( -1, 0.5f, 0.5f ), bvhvec3( 1, 0, 0 ) );
 	EXPECT_EQ( b8.Intersect( r ), 0 );  // nothing to trace: a miss, no crash
 	tinybvh::MBVH<4> m4;
-	EXPECT_TRUE( m4.ConvertFrom( custom ) );  // the MBVH itself is fine; its triangle queries miss
+	EXPECT_TRUE( m4.ConvertFrom( custom ) );  // the MBVH takes custom geometry (next test); without callbacks nothing is hit
 	EXPECT_EQ( m4.Intersect( r ), 0 );
+	EXPECT_FALSE( m4.IsOccluded( r ) );
 }
+
+#ifndef NO_CUSTOM_GEOMETRY
+// MBVH traces custom geometry through the callbacks of its bvh, as the plain BVH does: spheres,
+// the BVH's closest hits and occlusion answers on every ray.
+TEST( Wide, MBVHCustomGeometryGivesTheHitsOfTheBVH )
+{
+	tbt::Rng rng( 17 );
+	std::vector<bvhvec4>& spheres = tbx::Spheres();
+	spheres.clear();
+	for (int i = 0; i < 3000; i++) spheres.push_back( bvhvec4( rng.Range( -5, 5 ), rng.Range( -5, 5 ), rng.Range( -5, 5 ), rng.Range( 0.02f, 0.3f ) ) );
+	tinybvh::BVH bvh;
+	tbx::BuildSpheres( bvh );
+	ASSERT_TRUE( tbt::ValidBVH( bvh, nullptr, false ) );
+	std::vector<tbt::ORay> rays;
+	std::vector<float> occT;
+	for (uint32_t k = 0, n = tbt::TestRayCount( 20000 ); k < n; k++)
+	{
+		float d[3];
+		tbt::RandomUnit( rng, d );
+		rays.push_back( tbt::MakeORay( rng.Range( -6, 6 ), rng.Range( -6, 6 ), rng.Range( -6, 6 ), d[0], d[1], d[2] ) );
+		occT.push_back( rng.Range( 0, 6 ) );
+	}
+	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( bvh, rays );
+	const std::vector<uint8_t> refOcc = tbt::TraceOccluded( bvh, rays, occT );
+	size_t hits = 0, occluded = 0;
+	for (size_t i = 0; i < rays.size(); i++) hits += ref[i].hit, occluded += refOcc[i];
+	EXPECT_GT( hits, rays.size() / 4 );
+	EXPECT_GT( occluded, rays.size() / 10 );
+	EXPECT_LT( occluded, hits );
+	tinybvh::MBVH<4> m4;
+	tinybvh::MBVH<8> m8;
+	ASSERT_TRUE( m4.ConvertFrom( bvh ) && m8.ConvertFrom( bvh ) );
+	std::string why;
+	ASSERT_TRUE( m4.Validate( &why ) && m8.Validate( &why ) ) << why;
+	const Diff d4 = Compare( m4, rays, ref, refOcc, occT, 0 ), d8 = Compare( m8, rays, ref, refOcc, occT, 0 );
+	EXPECT_EQ( d4.Bad() + d4.primDiff, 0u ) << "MBVH<4>: " << d4.Summary();
+	EXPECT_EQ( d8.Bad() + d8.primDiff, 0u ) << "MBVH<8>: " << d8.Summary();
+}
+#endif
 
 } // namespace

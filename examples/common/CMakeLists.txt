@@ -1,6 +1,7 @@
 # tbx_common: what examples, tests and benchmarks share - OBJ loading (mesh.h), voxel worlds
 # (voxelfile.h), PNG output and image input (image.h), the shared-data path (paths.h), and the
-# header-only camera.h, timer.h, parallel.h, options.h (command lines of the small examples), hits.h.
+# header-only camera.h, timer.h, parallel.h, options.h (command lines of the small examples), hits.h,
+# spheres.h (spheres as custom geometry).
 # It includes tiny_bvh.h WITHOUT the implementation: every executable compiles TINYBVH_IMPLEMENTATION
 # in exactly one .cpp file of its own. Include as "common/mesh.h" or "mesh.h" (both folders are public).
 #

@@ -1,7 +1,8 @@
 // options.h - "--name value" command lines for the small examples (header-only, part of tbx_common).
-// Every option takes one value; --help prints the usage. An unknown option, a missing value or a
-// value that is not a number where one is expected is reported with the usage, and the example
-// exits with 2.
+// Every option takes one value; an option named "" takes one bare argument (not starting with '-',
+// e.g. a scene file) instead; --help prints the usage. An unknown option, a stray argument, a
+// missing value or a value that is not a number where one is expected is reported with the usage,
+// and the example exits with 2.
 #pragma once
 
 #include <cstdio>
@@ -12,7 +13,7 @@
 namespace tbx
 {
 
-/// One option: its name ("--width") and where its value goes.
+/// One option: its name ("--width", or "" for the bare argument) and where its value goes.
 struct Option
 {
 	const char* name;
@@ -27,16 +28,19 @@ struct Option
 /// --help (usage printed to stdout), 2 after a bad command line (reason and usage on stderr).
 inline int ParseOptions( int argc, char** argv, std::initializer_list<Option> options, const char* usage )
 {
+	bool bareTaken = false;
 	for (int i = 1; i < argc; i++)
 	{
 		const std::string a = argv[i];
 		if (a == "--help" || a == "-h") { std::printf( "%s", usage ); return 0; }
+		const bool bare = a.empty() || a[0] != '-';
 		const Option* found = nullptr;
-		for (const Option& o : options) if (a == o.name) found = &o;
-		const char* why = !found ? "unknown option" : i + 1 >= argc ? "missing value for" : nullptr;
+		for (const Option& o : options) if (bare ? !*o.name && !bareTaken : a == o.name) found = &o;
+		const char* why = !found ? ( bare ? "unexpected argument" : "unknown option" ) : !bare && i + 1 >= argc ? "missing value for" : nullptr;
 		if (!why)
 		{
-			const char* v = argv[++i];
+			bareTaken |= bare;
+			const char* v = bare ? argv[i] : argv[++i];
 			char* end = nullptr;
 			if (found->kind == Option::INT) *(int*)found->target = (int)std::strtol( v, &end, 10 );
 			else if (found->kind == Option::DOUBLE) *(double*)found->target = std::strtod( v, &end );

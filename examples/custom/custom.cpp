@@ -1,7 +1,8 @@
 // custom.cpp - custom geometry as a BLAS: a BVH over analytic spheres (the manual's AABB callback
-// plus intersect / occlusion callbacks) placed under one TLAS with triangle meshes (the teapot), with
-// shadow rays. The sphere test is written for object-space rays whose direction is not unit length,
-// because a TLAS does not renormalise (t stays in world units). Headless: writes one PNG.
+// plus intersect / occlusion callbacks, in common/spheres.h) placed under one TLAS with triangle
+// meshes (the teapot), with shadow rays. The sphere test takes object-space rays whose direction is
+// not unit length, because a TLAS does not renormalise (t stays in world units). Headless: writes
+// one PNG.
 //   custom [--width W] [--height H] [--out file.png]
 #define TINYBVH_IMPLEMENTATION
 #include "tiny_bvh.h"
@@ -19,35 +20,9 @@
 #include "options.h"
 #include "parallel.h"
 #include "paths.h"
+#include "spheres.h"
 
 using namespace tinybvh;
-
-static std::vector<bvhvec4> spheres;  // centre xyz, radius w (object space of the sphere BLAS)
-
-static void SphereAABB( const unsigned i, bvhvec3& bmin, bvhvec3& bmax )
-{
-	const bvhvec4& s = spheres[i];
-	bmin = bvhvec3( s.x - s.w, s.y - s.w, s.z - s.w ), bmax = bvhvec3( s.x + s.w, s.y + s.w, s.z + s.w );
-}
-static bool SphereHit( const Ray& ray, unsigned i, float& t )
-{
-	const bvhvec4& s = spheres[i];
-	const bvhvec3 oc = ray.O - bvhvec3( s );
-	const float a = tinybvh_dot( ray.D, ray.D ), b = tinybvh_dot( oc, ray.D ), c = tinybvh_dot( oc, oc ) - s.w * s.w;
-	const float disc = b * b - a * c;
-	if (disc < 0) return false;
-	const float q = std::sqrt( disc ), t0 = ( -b - q ) / a, t1 = ( -b + q ) / a;
-	t = t0 > 1e-5f ? t0 : t1;
-	return t > 1e-5f && t < ray.hit.t;
-}
-static bool SphereIntersect( Ray& ray, const unsigned i )
-{
-	float t;
-	if (!SphereHit( ray, i, t )) return false;
-	ray.hit.t = t, ray.hit.u = ray.hit.v = 0, ray.hit.prim = i;
-	return true;
-}
-static bool SphereOccluded( const Ray& ray, const unsigned i ) { float t; return SphereHit( ray, i, t ); }
 
 int main( int argc, char** argv )
 {
@@ -63,6 +38,7 @@ int main( int argc, char** argv )
 	const bvhvec3 ext = teapot.bmax - teapot.bmin;
 	const float size = std::fmax( ext.x, std::fmax( ext.y, ext.z ) );
 	// A ring of spheres around the teapot, and a floor of spheres.
+	std::vector<bvhvec4>& spheres = tbx::Spheres();
 	for (int i = 0; i < 24; i++)
 	{
 		const float a = i * 6.2831853f / 24;
@@ -70,8 +46,7 @@ int main( int argc, char** argv )
 	}
 	for (int z = -6; z <= 6; z++) for (int x = -6; x <= 6; x++) spheres.push_back( bvhvec4( x * 0.25f * size, -10.0f * size, z * 0.25f * size, 9.9f * size ) );
 	BVH sphereBVH, teapotBVH;
-	sphereBVH.Build( SphereAABB, (uint32_t)spheres.size() );
-	sphereBVH.customIntersect = SphereIntersect, sphereBVH.customIsOccluded = SphereOccluded;
+	tbx::BuildSpheres( sphereBVH );
 	teapotBVH.Build( teapot.tris.data(), teapot.triCount );
 	BVHBase* blas[2] = { &teapotBVH, &sphereBVH };
 	BLASInstance inst[3] = { BLASInstance( 1 ), BLASInstance( 0 ), BLASInstance( 0 ) };

@@ -6,8 +6,7 @@
 // Diffuse materials, a sun and a sky. Writes a PNG and prints samples per second (and the rays per
 // second behind them).
 //
-//   gpu_pt [scene.obj] [--width 320] [--height 240] [--spp 4] [--depth 3] [--blas cwbvh|bvh_gpu|bvh4_gpu]
-//          [--out gpu_pt.png]
+//   gpu_pt [scene.obj] [--width W] [--height H] [--spp N] [--depth N] [--blas cwbvh|bvh_gpu|bvh4_gpu] [--out file.png]
 //
 // Exit code: 0 on success; 1 when the scene cannot be loaded, a conversion or an OpenCL call fails
 // or the PNG cannot be written; 2 on bad arguments; 77 when there is no OpenCL device (ctest: skipped).
@@ -17,7 +16,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -25,6 +23,7 @@
 #include "camera.h"
 #include "image.h"
 #include "mesh.h"
+#include "options.h"
 #include "timer.h"
 
 using tinybvh::bvhvec3;
@@ -44,33 +43,6 @@ struct PathState { float r, g, b; uint32_t pixel; };
 struct InstanceShading { float inv[12]; float albedo[4]; uint32_t normalBase, pad[3]; };
 struct Light { float dir[4], sun[4], sky[4]; };
 static_assert( sizeof( PathState ) == 16 && sizeof( InstanceShading ) == 80 && sizeof( Light ) == 48, "gpu_pt.cl structs" );
-
-bool ParseArgs( int argc, char** argv, Options& o )
-{
-	for (int i = 1; i < argc; i++)
-	{
-		const std::string a = argv[i];
-		const bool hasValue = i + 1 < argc;
-		auto number = [&]( int& out, int lo, int hi ) {
-			char* end = nullptr;
-			const long v = std::strtol( argv[++i], &end, 10 );
-			if (*end != 0 || v < lo || v > hi) { std::fprintf( stderr, "gpu_pt: %s wants a number in [%d, %d]\n", a.c_str(), lo, hi ); return false; }
-			out = (int)v;
-			return true;
-		};
-		if (a[0] != '-') { o.scene = a; continue; }
-		if (!hasValue) { std::fprintf( stderr, "gpu_pt: %s needs a value\n", a.c_str() ); return false; }
-		if (a == "--width") { if (!number( o.width, 1, 16384 )) return false; }
-		else if (a == "--height") { if (!number( o.height, 1, 16384 )) return false; }
-		else if (a == "--spp") { if (!number( o.spp, 1, 65536 )) return false; }
-		else if (a == "--depth") { if (!number( o.depth, 1, 16 )) return false; }
-		else if (a == "--out") o.out = argv[++i];
-		else if (a == "--blas") o.blas = argv[++i];
-		else { std::fprintf( stderr, "gpu_pt: unknown option %s\n", a.c_str() ); return false; }
-	}
-	if (o.blas != "cwbvh" && o.blas != "bvh_gpu" && o.blas != "bvh4_gpu") { std::fprintf( stderr, "gpu_pt: --blas cwbvh, bvh_gpu or bvh4_gpu\n" ); return false; }
-	return true;
-}
 
 // A placement: the mesh rotated about the vertical through its centre by yaw (radians), scaled
 // uniformly, its centre moved to at.
@@ -110,13 +82,17 @@ struct Launcher
 int main( int argc, char** argv )
 {
 	Options opt;
-	const char* usage = "usage: gpu_pt [scene.obj] [--width W] [--height H] [--spp N] [--depth N] [--blas cwbvh|bvh_gpu|bvh4_gpu] [--out file.png]\n";
-	for (int i = 1; i < argc; i++) if (!strcmp( argv[i], "--help" ) || !strcmp( argv[i], "-h" )) { std::printf( "%s", usage ); return 0; }
-	if (!ParseArgs( argc, argv, opt ))
+	const char* usage = "usage: gpu_pt [scene.obj (samurai_monastry)] [--width W (320)] [--height H (240)] [--spp N (4)] [--depth N (3)]\n"
+		"              [--blas cwbvh|bvh_gpu|bvh4_gpu (cwbvh)] [--out file.png (gpu_pt.png)]\n";
+	const int parsed = tbx::ParseOptions( argc, argv, { { "", &opt.scene }, { "--width", &opt.width }, { "--height", &opt.height },
+		{ "--spp", &opt.spp }, { "--depth", &opt.depth }, { "--blas", &opt.blas }, { "--out", &opt.out } }, usage );
+	if (parsed >= 0) return parsed;
+	if (opt.width < 1 || opt.width > 16384 || opt.height < 1 || opt.height > 16384 || opt.spp < 1 || opt.spp > 65536 || opt.depth < 1 || opt.depth > 16)
 	{
-		std::fprintf( stderr, "%s", usage );
+		std::fprintf( stderr, "gpu_pt: width and height must be in [1, 16384], spp in [1, 65536], depth in [1, 16]\n%s", usage );
 		return 2;
 	}
+	if (opt.blas != "cwbvh" && opt.blas != "bvh_gpu" && opt.blas != "bvh4_gpu") { std::fprintf( stderr, "gpu_pt: --blas cwbvh, bvh_gpu or bvh4_gpu\n%s", usage ); return 2; }
 	// the scene: a BLAS in a GPU layout, built on the CPU
 	tbx::Mesh mesh;
 	std::string err;
