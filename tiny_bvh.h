@@ -1555,21 +1555,25 @@ inline uint32_t BuildThreads( uint32_t requested, uint32_t work )
 // Fork: up to a millisecond on a virtual machine, where BuildAVX with 2 threads forks 7 times in
 // ~25 ms. While a Team lives, Fork on its thread hands jobs of its size to it; its threads are
 // joined when it goes out of scope, before the build returns.
+// Starts thread t running f; false (t left empty) when the system refuses another thread.
+template <class F> bool StartThread( std::thread& t, F&& f )
+{
+#if defined( __cpp_exceptions ) || defined( _CPPUNWIND )
+	try { t = std::thread( static_cast<F&&>( f ) ); }
+	catch (...) { return false; }
+#else
+	t = std::thread( static_cast<F&&>( f ) );
+#endif
+	return true;
+}
+
 class Team
 {
 public:
 	explicit Team( uint32_t threads ) : size( threads > 64 ? 64 : threads )
 	{
 		if (size <= 1) return;
-		for (uint32_t i = 1; i < size; i++)
-		{
-#if defined( __cpp_exceptions ) || defined( _CPPUNWIND )
-			try { pool[i] = std::thread( Worker, this, i ), started[i] = true; }
-			catch (...) { started[i] = false; }
-#else
-			pool[i] = std::thread( Worker, this, i ), started[i] = true;
-#endif
-		}
+		for (uint32_t i = 1; i < size; i++) started[i] = StartThread( pool[i], [this, i]() { Worker( this, i ); } );
 		outer = Current(), Current() = this;
 	}
 	~Team()
@@ -1638,15 +1642,7 @@ template <class F> void Fork( uint32_t threads, F&& job )  // job( threadIndex )
 	if (Team* team = Team::Current()) if (team->Run( threads, job )) return;
 	std::thread pool[64];
 	bool started[64] = {};
-	for (uint32_t i = 1; i < threads; i++)
-	{
-#if defined( __cpp_exceptions ) || defined( _CPPUNWIND )
-		try { pool[i] = std::thread( [&job, i]() { job( i ); } ); started[i] = true; }
-		catch (...) { started[i] = false; }
-#else
-		pool[i] = std::thread( [&job, i]() { job( i ); } ), started[i] = true;
-#endif
-	}
+	for (uint32_t i = 1; i < threads; i++) started[i] = StartThread( pool[i], [&job, i]() { job( i ); } );
 	job( 0u );
 	for (uint32_t i = 1; i < threads; i++) if (started[i]) pool[i].join(); else job( i );
 }
@@ -1910,12 +1906,16 @@ struct Builder
 		return SweepBins( t, node, bins, smin, scale );
 	}
 
+	// Threads for the work of one node: all of them for the big nodes at the top of the tree that the
+	// caller splits alone (mayFork), else 1 (the node's thread).
+	uint32_t ForkThreads( bool mayFork, uint32_t count ) const { return mayFork && count >= 65536 && threads > 1 ? threads : 1; }
+
 	// Fills bins with binRange( first, count, bins ) over t's range; big nodes at the top of the tree
 	// (mayFork) are binned on all threads, each into its own bins, merged in thread order.
 	// B: Bins<BINS>, or any bins type with Merge (BuildAVX has its own).
 	template <class B, class F> void BinNode( const Task& t, bool mayFork, B& bins, F&& binRange ) const
 	{
-		const uint32_t forkThreads = ( mayFork && t.count >= 65536 && threads > 1 ) ? threads : 1;
+		const uint32_t forkThreads = ForkThreads( mayFork, t.count );
 		if (forkThreads == 1) { binRange( t.first, t.count, bins ); return; }
 		B part[64];
 		Fork( forkThreads, [&]( uint32_t ti ) {
@@ -2559,7 +2559,7 @@ inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& 
 				}
 				return l;
 			};
-			const uint32_t forkThreads = ( mayFork && t.count >= 65536 && threads > 1 ) ? threads : 1;
+			const uint32_t forkThreads = ForkThreads( mayFork, t.count );
 			__m256 lc, rc;
 			if (forkThreads == 1) l = part( 0, t.count, 0, t.count - 1, lc, rc, false );
 			else
@@ -3104,7 +3104,7 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 				}
 			}
 		};
-		const uint32_t forkThreads = ( mayFork && count >= 65536 && threads > 1 ) ? threads : 1;
+		const uint32_t forkThreads = ForkThreads( mayFork, count );
 		HQBins* part = forkThreads > 1 ? (HQBins*)bvh.Allocate( forkThreads * sizeof( HQBins ) ) : nullptr;
 		if (!part) binRange( 0, count, bins );
 		else
