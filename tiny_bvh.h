@@ -2267,6 +2267,8 @@ struct Builder
 	// next build (rebuilt every frame, it would otherwise pay fresh pages, ~5% of a build, each time).
 	static void Finish( BVH& bvh )
 	{
+		// the unused slot: defined bytes (a Save of the same tree writes the same file), as in Pack
+		if (bvh.bvhNode && bvh.allocatedNodes > 1) memset( (void*)( bvh.bvhNode + 1 ), 0, sizeof( BVH::BVHNode ) );
 		if (bvh.rebuilds++ > 0) return;
 		bvh.Free( bvh.scratchNode );
 		bvh.scratchNode = nullptr, bvh.scratchSlots = 0;

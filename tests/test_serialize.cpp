@@ -1,6 +1,7 @@
 // test_serialize.cpp - BVH::Save / Load: round trips (plain and indexed) give the same tree and the
 // same hits; Load refuses (false, a reason, an empty and usable BVH) missing, truncated, corrupt,
 // foreign-version, foreign-layout and mismatching files, including thousands of fuzzed ones.
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -121,6 +122,32 @@ TEST_P( SceneSerialize, RoundTripGivesTheSameTreeAndHits )
 }
 
 INSTANTIATE_TEST_SUITE_P( Scenes, SceneSerialize, ::testing::Values( "teapot", "bunny_lowres", "legocar", "samurai_monastry" ) );
+
+// The same tree gives the same file, byte for byte, whatever the object held before: the unused
+// node slot 1 is zeroed, not left with what an earlier build (or BuildAVX's records) put there.
+TEST( SerializeBytes, SameTreeSameFile )
+{
+	TBT_LOAD_SCENE( mesh, "bunny_lowres" );
+	TBT_LOAD_SCENE( other, "teapot" );
+	const std::string pathA = TempPath( "a.bvh" ), pathB = TempPath( "b.bvh" );
+	for (int avx = 0; avx < 2; avx++)
+	{
+		BVH fresh, reused;
+		reused.buildThreads = fresh.buildThreads = 1;
+		if (avx) reused.BuildAVX( other.tris.data(), other.triCount ), reused.BuildAVX( mesh.tris.data(), mesh.triCount );
+		else reused.Build( other.tris.data(), other.triCount ), reused.Build( mesh.tris.data(), mesh.triCount );
+		if (avx) fresh.BuildAVX( mesh.tris.data(), mesh.triCount ); else fresh.Build( mesh.tris.data(), mesh.triCount );
+		ASSERT_GT( fresh.usedNodes, 2u );
+		ASSERT_TRUE( fresh.Save( pathA.c_str() ) ) << fresh.LastError();
+		ASSERT_TRUE( reused.Save( pathB.c_str() ) ) << reused.LastError();
+		const std::vector<uint8_t> a = ReadBytes( pathA ), b = ReadBytes( pathB );
+		ASSERT_FALSE( a.empty() );
+		EXPECT_TRUE( a == b ) << ( avx ? "BuildAVX" : "Build" ) << ": the files differ";
+		const uint8_t* slot1 = (const uint8_t*)( fresh.bvhNode + 1 );
+		EXPECT_TRUE( std::all_of( slot1, slot1 + sizeof( BVH::BVHNode ), []( uint8_t c ) { return c == 0; } ) );
+	}
+	std::remove( pathA.c_str() ), std::remove( pathB.c_str() );
+}
 
 TEST( SerializeHQ, SpatialSplitTreeRoundTrip )
 {
