@@ -6262,7 +6262,8 @@ bool BVH_Double::Validate( std::string* reason ) const
 				if (p >= triCount || seen[p]++) return fail( "primitive out of range or referenced twice" );
 				refs++;
 				bvhdbl3 lo, hi;
-				if (customGetAABB) customGetAABB( p, lo, hi );
+				if (isTLAS()) lo = instList[p].aabbMin, hi = instList[p].aabbMax;  // (InstanceBoxEx only answers during a build)
+				else if (customGetAABB) customGetAABB( p, lo, hi );
 				else
 				{
 					const bvhdbl3 &a = verts[p * 3], &b = verts[p * 3 + 1], &c = verts[p * 3 + 2];

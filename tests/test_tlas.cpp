@@ -481,6 +481,18 @@ TEST( TLAS, DoubleTLASAtLargeOffset )
 	ASSERT_TRUE( tlasD.Build( instD.data(), 10, listD, 2 ) );
 	EXPECT_STREQ( tlasD.LastError(), "" );
 	EXPECT_TRUE( tlasD.isTLAS() );
+	std::string why;
+	EXPECT_TRUE( tlasD.Validate( &why ) ) << why;
+	{
+		// Validate checks the instances' boxes: an instance moved after the build sticks out
+		BLASInstanceEx saved = instD[4];
+		instD[4].transform[3] += 10;
+		ASSERT_TRUE( instD[4].Update( &blasD ) );
+		EXPECT_FALSE( tlasD.Validate( &why ) );
+		EXPECT_NE( why.find( "does not contain" ), std::string::npos ) << why;
+		instD[4] = saved;
+		EXPECT_TRUE( tlasD.Validate( &why ) ) << why;
+	}
 	const std::vector<tbt::ORay> rays = WorldRays( s.flat, RayCount( 6000 ), 2 );
 	size_t hits = 0, bad = 0;
 	for (const tbt::ORay& r : rays)
