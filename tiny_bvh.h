@@ -149,8 +149,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
 ==== Animated geometry: refit or rebuild ============================================================
 
     Refit() keeps the tree and recomputes every box from the current vertices (same triangles, same
-    order) in one pass over the nodes: about 1 ms for the 125k triangles of samurai_monastry on one
-    core, bound by the ~14 MB of vertices, nodes and indices it streams. The tree still groups the
+    order) in one pass over the nodes: 0.86 ms for the 125k triangles of samurai_monastry on one
+    core (streaming the ~14 MB of vertices, nodes and indices it touches takes 0.6 ms). The tree still groups the
     triangles that were close at build time, so quality decays as they drift apart: refit for motion
     that keeps neighbourhoods (skinning, waves, cloth), rebuild (Build reuses the buffers; from the
     second build on, a BVH also keeps its 64 bytes per primitive of build scratch) after large
@@ -3325,9 +3325,9 @@ inline void StoreBox( BVH::BVHNode& n, f4 lo, f4 hi ) { f4_store3( &n.aabbMin.x,
 // build's rules one primitive at a time) over the whole tree instead. Giving up by branch, not by a
 // flag that the loop carries, keeps each node's loads independent of the last node's checks; with
 // the counts in locals (not through references, which every node store could alias) and a blend
-// store, 0.85 instead of 1.01 ms on samurai_monastry (tinybvh_bench, Build+Refit). Fills interior (the count) and usable (false if a primitive in the tree is now
-// unusable); PASS_BAD_ORDER at the first node that breaks the parent-before-child order or indexes
-// outside the arrays (badNode).
+// store, 0.85 instead of 1.01 ms on samurai_monastry (tinybvh_bench, Build+Refit). Fills interior
+// (the count) and usable (false if a primitive in the tree is now unusable); PASS_BAD_ORDER at the
+// first node that breaks the parent-before-child order or indexes outside the arrays (badNode).
 template <int MODE, bool WIDE, bool FAST> RefitResult Maintenance::RefitPass( BVH& bvh, uint32_t& interiorOut, bool& usable, uint32_t& badNode )
 {
 	BuildInput in;  // the careful path: one primitive at a time, the build's own rules
