@@ -1297,8 +1297,9 @@ public:
 	int32_t Intersect( Ray& ray ) const;     // CPU reference of the kernel (shared code)
 	bool IsOccluded( const Ray& ray ) const;
 	/// Writes nodes and triangles with a header (format version, layout, counts, a checksum of the
-	/// vertices). Load reads it back for the same vertices (and indices); false, with LastError, on
-	/// a missing, foreign, truncated or stale file. bvh stays empty after Load.
+	/// vertices) and a checksum of it all. Load reads it back for the same vertices (and indices);
+	/// false, with LastError, on a missing, foreign, truncated, corrupt or stale file. bvh stays
+	/// empty after Load.
 	bool Save( const char* fileName ) const;
 	bool Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount );
 #ifndef NO_INDEXED_GEOMETRY
@@ -5031,9 +5032,11 @@ bool BVH8_CWBVH::ConvertFrom( const MBVH<8>& source )
 }
 
 // CWBVH files (here rather than in [io]: the format is this layout's own). Header, then the nodes,
-// then the triangles. Load checks every node and triangle reference, so a corrupt file is refused
-// instead of making traversal read out of bounds.
+// then the triangles, then a Checksum ([io]) of all three. Load checks the sum and then every node
+// and triangle reference, so a corrupt file is refused instead of making traversal read out of
+// bounds or trace damaged triangles.
 namespace detail {
+inline uint64_t Checksum( const void* data, size_t bytes, uint64_t h );  // [io]
 struct CWBVHFileHeader
 {
 	char magic[8];  // "TBVHCW8" and a zero
@@ -5041,6 +5044,11 @@ struct CWBVHFileHeader
 	float bmin[3], bmax[3];
 	uint64_t vertexHash;
 };
+inline uint64_t CWBVHChecksum( const CWBVHFileHeader& h, const GPUNodeCW* nodes, const GPUTriangle* tris )
+{
+	const uint64_t sum = Checksum( &h, sizeof( h ), 0xcbf29ce484222325ull );
+	return Checksum( tris, (size_t)h.usedTris * sizeof( GPUTriangle ), Checksum( nodes, (size_t)h.usedNodes * sizeof( GPUNodeCW ), sum ) );
+}
 }
 
 bool BVH8_CWBVH::Save( const char* fileName ) const
@@ -5054,8 +5062,9 @@ bool BVH8_CWBVH::Save( const char* fileName ) const
 	for (int a = 0; a < 3; a++) h.bmin[a] = aabbMin[a], h.bmax[a] = aabbMax[a];
 	FILE* f = fileName ? fopen( fileName, "wb" ) : nullptr;
 	if (!f) { Fail( "BVH8_CWBVH::Save: cannot open the file for writing" ); return false; }
+	const uint64_t sum = detail::CWBVHChecksum( h, bvh8Node, bvh8Tris );
 	bool ok = fwrite( &h, sizeof( h ), 1, f ) == 1 && fwrite( bvh8Node, sizeof( GPUNodeCW ), usedNodes, f ) == usedNodes &&
-		( usedTris == 0 || fwrite( bvh8Tris, sizeof( GPUTriangle ), usedTris, f ) == usedTris );
+		( usedTris == 0 || fwrite( bvh8Tris, sizeof( GPUTriangle ), usedTris, f ) == usedTris ) && fwrite( &sum, 8, 1, f ) == 1;
 	ok = ( fclose( f ) == 0 ) && ok;
 	if (!ok) Fail( "BVH8_CWBVH::Save: writing failed" );
 	return ok;
@@ -5094,7 +5103,7 @@ bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, c
 	{
 		const long at = ftell( f );
 		const bool sized = fseek( f, 0, SEEK_END ) == 0;
-		const uint64_t bytes = sized ? (uint64_t)ftell( f ) : 0, want = sizeof( h ) + (uint64_t)h.usedNodes * sizeof( GPUNodeCW ) + (uint64_t)h.usedTris * sizeof( GPUTriangle );
+		const uint64_t bytes = sized ? (uint64_t)ftell( f ) : 0, want = sizeof( h ) + (uint64_t)h.usedNodes * sizeof( GPUNodeCW ) + (uint64_t)h.usedTris * sizeof( GPUTriangle ) + 8;
 		if (!sized || fseek( f, at, SEEK_SET ) != 0 || bytes < want) why = "BVH8_CWBVH::Load: the file is truncated";
 		else if (bytes > want) why = "BVH8_CWBVH::Load: the file is corrupt (longer than its header says)";
 	}
@@ -5103,8 +5112,13 @@ bool BVH8_CWBVH::LoadFile( const char* fileName, const bvhvec4slice& vertices, c
 		bvh8Node = (GPUNodeCW*)Allocate( (size_t)h.usedNodes * sizeof( GPUNodeCW ) );
 		bvh8Tris = (GPUTriangle*)Allocate( (size_t)( h.usedTris ? h.usedTris : 1 ) * sizeof( GPUTriangle ) );
 		if (!bvh8Node || !bvh8Tris) why = "";  // reported by Allocate
-		else if (fread( bvh8Node, sizeof( GPUNodeCW ), h.usedNodes, f ) != h.usedNodes ||
-			fread( bvh8Tris, sizeof( GPUTriangle ), h.usedTris, f ) != h.usedTris) why = "BVH8_CWBVH::Load: the file is truncated";
+		else
+		{
+			uint64_t sum = 0;
+			if (fread( bvh8Node, sizeof( GPUNodeCW ), h.usedNodes, f ) != h.usedNodes || fread( bvh8Tris, sizeof( GPUTriangle ), h.usedTris, f ) != h.usedTris ||
+				fread( &sum, 8, 1, f ) != 1) why = "BVH8_CWBVH::Load: the file is truncated";
+			else if (sum != detail::CWBVHChecksum( h, bvh8Node, bvh8Tris )) why = "BVH8_CWBVH::Load: the file is corrupt (checksum)";
+		}
 	}
 	fclose( f );
 	// every reference inside the arrays, children after their parent (so traversal terminates), no

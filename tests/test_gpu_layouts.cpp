@@ -409,12 +409,14 @@ TEST( GPULayouts, CWBVHSaveLoad )
 	}
 	EXPECT_FALSE( stale.Load( file.c_str(), mesh.tris.data(), mesh.triCount ) );
 	EXPECT_NE( std::string( stale.LastError() ).find( "truncated" ), std::string::npos ) << stale.LastError();
-	// corrupt: the root's childBase, the first triangle's prim, the node count
+	// corrupt: the root's childBase, the first triangle's prim, the node count, a vertex coordinate
+	// of the first triangle (structurally fine: only the checksum after the triangles catches it)
 	const size_t headerBytes = 8 + 6 * 4 + 6 * 4 + 8, usedNodesAt = 8 + 4 * 4, firstTriAt = headerBytes + g8.usedNodes * 80 + 12;
-	const size_t offsets[3] = { headerBytes + 16, firstTriAt, usedNodesAt };
-	const uint32_t values[3] = { 0xfffffff0u, 0xfffffff0u, 0x7fffffffu };
-	const char* expected[3] = { "corrupt", "corrupt", "truncated" };
-	for (int k = 0; k < 3; k++)
+	ASSERT_EQ( bytes.size(), headerBytes + g8.usedNodes * 80 + (size_t)g8.usedTris * sizeof( tinybvh::GPUTriangle ) + 8 );
+	const size_t offsets[4] = { headerBytes + 16, firstTriAt, usedNodesAt, firstTriAt - 12 };
+	const uint32_t values[4] = { 0xfffffff0u, 0xfffffff0u, 0x7fffffffu, 0x3f800001u };
+	const char* expected[4] = { "corrupt", "corrupt", "truncated", "checksum" };
+	for (int k = 0; k < 4; k++)
 	{
 		std::string corrupt = bytes;
 		std::memcpy( &corrupt[offsets[k]], &values[k], 4 );
