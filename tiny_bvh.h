@@ -98,6 +98,9 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
       could overflow), indexed triangles whose index is outside the slice, and custom AABBs that are
       NaN, infinite, beyond +-1e37 or inverted are left out of the tree: they are never hit and
       Validate() does not expect them. idxCount counts the primitives that are in the tree.
+    - Vertex slices need 4-byte alignment of data and stride (any stride from 12 up works, e.g. a
+      packed x, y, z, u, v buffer); otherwise a build fails with a reason and leaves an empty tree.
+      BuildAVX needs 16-byte aligned vertices with a stride that is a multiple of 16.
     - Degenerate (zero-area) triangles stay in the tree; a ray never hits them (an exact test in double
       finds coinciding or collinear vertices for a candidate hit; see Degenerate in [trav.common]).
     - Rays: the constructor normalises D and stores rD = 1 / D per component (IEEE: +-inf for +-0).
@@ -412,7 +415,9 @@ inline bvhvec3 tinybvh_transform_vector( const bvhvec3& v, const bvhmat4& m )
 }
 
 /// A strided view of vertex positions: count vertices, stride bytes apart (x, y, z at the start of
-/// each). Only the first 12 bytes of every vertex are read.
+/// each). Only the first 12 bytes of every vertex are read. The builders need 4-byte alignment (data
+/// and stride; BuildAVX: 16). operator[] gives a bvhvec4 reference, so it is for 16-byte aligned data
+/// with a stride that is a multiple of 16 only; the library itself reads the three floats.
 struct bvhvec4slice
 {
 	bvhvec4slice() = default;
@@ -423,6 +428,11 @@ struct bvhvec4slice
 	const int8_t* data = nullptr;
 	uint32_t count = 0, stride = 0;
 };
+namespace detail {
+// x, y, z of vertex i of a slice, without forming a bvhvec4 reference (which needs 16-byte alignment).
+inline const float* VertexAt( const bvhvec4slice& v, size_t i ) { return (const float*)( v.data + (size_t)v.stride * i ); }
+inline bvhvec3 Vec3At( const bvhvec4slice& v, size_t i ) { const float* p = VertexAt( v, i ); return bvhvec3( p[0], p[1], p[2] ); }
+}
 
 // ==== [memory] =====================================================================================
 
@@ -1738,7 +1748,7 @@ inline double HalfArea( const bvhvec3& bmin, const bvhvec3& bmax )
 
 // Vertices we accept: finite, and small enough that sums of two coordinates stay finite.
 inline bool UsableCoord( const float v ) { return v == v && v <= 1e37f && v >= -1e37f; }
-inline bool UsableVertex( const bvhvec4& v ) { return UsableCoord( v.x ) && UsableCoord( v.y ) && UsableCoord( v.z ); }
+inline bool UsableVertex( const bvhvec3& v ) { return UsableCoord( v.x ) && UsableCoord( v.y ) && UsableCoord( v.z ); }
 
 struct BuildInput
 {
@@ -1784,10 +1794,10 @@ inline bool PrimitiveBox( const BuildInput& in, uint32_t i, bvhvec3& bmin, bvhve
 		i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];
 		if (i0 >= in.verts.count || i1 >= in.verts.count || i2 >= in.verts.count) return false;
 	}
-	const bvhvec4 &v0 = in.verts[i0], &v1 = in.verts[i1], &v2 = in.verts[i2];
+	const bvhvec3 v0 = Vec3At( in.verts, i0 ), v1 = Vec3At( in.verts, i1 ), v2 = Vec3At( in.verts, i2 );
 	if (!UsableVertex( v0 ) || !UsableVertex( v1 ) || !UsableVertex( v2 )) return false;
-	bmin = tinybvh_min( tinybvh_min( bvhvec3( v0 ), bvhvec3( v1 ) ), bvhvec3( v2 ) );
-	bmax = tinybvh_max( tinybvh_max( bvhvec3( v0 ), bvhvec3( v1 ) ), bvhvec3( v2 ) );
+	bmin = tinybvh_min( tinybvh_min( v0, v1 ), v2 );
+	bmax = tinybvh_max( tinybvh_max( v0, v1 ), v2 );
 	return true;
 }
 
@@ -2245,6 +2255,13 @@ struct Builder
 		bvh.idxCount = 0, bvh.usedNodes = 0, bvh.refittable = true;
 		bvh.verts = in.verts, bvh.vertIdx = in.indices, bvh.customGetAABB = in.getAABB;
 		if (in.primCount > 0x7fffffffu || capacity > 0x7fffffffu) { bvh.Fail( "BVH::Build: more than 2^31 - 1 primitives" ); bvh.triCount = 0; return false; }
+		if (in.verts.count && ( ( (uintptr_t)in.verts.data | in.verts.stride ) & 3 ))  // x, y, z are read as floats
+		{
+			char msg[160];
+			snprintf( msg, sizeof( msg ), "BVH::Build: vertices must be 4-byte aligned with a stride that is a multiple of 4 (stride %u)", in.verts.stride );
+			bvh.Fail( msg ), bvh.triCount = 0, bvh.verts = bvhvec4slice(), bvh.vertIdx = nullptr;
+			return false;
+		}
 		if (!bvh.Reserve( capacity )) return false;
 		bvh.triCount = in.primCount;
 		threads = BuildThreads( bvh.buildThreads, in.primCount );
@@ -2638,7 +2655,7 @@ inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t th
 			__m128 lo = _mm_set1_ps( 1e30f ), hi = _mm_set1_ps( -1e30f );
 			if (ok)
 			{
-				const __m128 v0 = _mm_load_ps( &in.verts[i0].x ), v1 = _mm_load_ps( &in.verts[i1].x ), v2 = _mm_load_ps( &in.verts[i2].x );
+				const __m128 v0 = _mm_load_ps( VertexAt( in.verts, i0 ) ), v1 = _mm_load_ps( VertexAt( in.verts, i1 ) ), v2 = _mm_load_ps( VertexAt( in.verts, i2 ) );
 				const __m128 sign = _mm_set1_ps( -0.0f ), limit = _mm_set1_ps( 1e37f );
 				const __m128 usable = _mm_and_ps( _mm_and_ps( _mm_cmple_ps( _mm_andnot_ps( sign, v0 ), limit ),
 					_mm_cmple_ps( _mm_andnot_ps( sign, v1 ), limit ) ), _mm_cmple_ps( _mm_andnot_ps( sign, v2 ), limit ) );
@@ -2965,7 +2982,7 @@ inline void TriangleOf( const BuildInput& in, uint32_t prim, bvhvec3 v[3] )
 {
 	uint32_t i0 = prim * 3, i1 = i0 + 1, i2 = i0 + 2;
 	if (in.indices) i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];  // checked by Prepare
-	v[0] = bvhvec3( in.verts[i0] ), v[1] = bvhvec3( in.verts[i1] ), v[2] = bvhvec3( in.verts[i2] );
+	v[0] = Vec3At( in.verts, i0 ), v[1] = Vec3At( in.verts, i1 ), v[2] = Vec3At( in.verts, i2 );
 }
 
 // Boxes of the parts of triangle v (that of r) in the count slabs [planes[s], planes[s + 1]] on axis a,
@@ -3314,7 +3331,7 @@ struct Maintenance
 // stride below 16 could make that load run past the last vertex).
 template <bool WIDE> inline f4 LoadVertex( const bvhvec4slice& v, uint32_t i )
 {
-	const float* p = (const float*)( v.data + (size_t)v.stride * i );
+	const float* p = VertexAt( v, i );
 	return WIDE ? f4_load( p ) : f4_load4( p[0], p[1], p[2], 0 );
 }
 
@@ -4521,7 +4538,7 @@ template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
 			const uint32_t lane = i & 3, prim = bvh.primIdx[leaf.firstTri + i];
 			uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
 			if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
-			const float *v0 = &bvh.verts[vi[0]].x, *v1 = &bvh.verts[vi[1]].x, *v2 = &bvh.verts[vi[2]].x;  // x, y, z
+			const float *v0 = VertexAt( bvh.verts, vi[0] ), *v1 = VertexAt( bvh.verts, vi[1] ), *v2 = VertexAt( bvh.verts, vi[2] );  // x, y, z
 			for (int a = 0; a < 3; a++)
 				b.v0[a][lane] = v0[a], b.e1[a][lane] = v1[a] - v0[a], b.e2[a][lane] = v2[a] - v0[a];
 			b.prim[lane] = prim;
@@ -4603,10 +4620,10 @@ inline const char* GPUSourceProblem( const BVH& bvh )
 	return nullptr;
 }
 
-inline const bvhvec4& GPUVertex( const BVH& bvh, const uint32_t prim, const uint32_t k )
+inline bvhvec3 GPUVertex( const BVH& bvh, const uint32_t prim, const uint32_t k )
 {
 	const size_t i = (size_t)prim * 3 + k;
-	return bvh.verts[bvh.vertIdx ? bvh.vertIdx[i] : i];
+	return Vec3At( bvh.verts, bvh.vertIdx ? bvh.vertIdx[i] : i );
 }
 
 // FNV-1a over the coordinates of primCount triangles: what a CWBVH file records of its vertices.
@@ -4617,7 +4634,7 @@ inline uint64_t GPUVertexHash( const bvhvec4slice& verts, const uint32_t* indice
 	{
 		const size_t v = indices ? indices[i] : i;
 		uint32_t bits[3] = { 0, 0, 0 };
-		if (v < verts.count) memcpy( bits, &verts[v].x, 12 );
+		if (v < verts.count) memcpy( bits, VertexAt( verts, v ), 12 );
 		for (int k = 0; k < 3; k++) for (int b = 0; b < 4; b++) h = ( h ^ ( ( bits[k] >> ( 8 * b ) ) & 255 ) ) * 1099511628211ull;
 	}
 	return h;
@@ -4625,7 +4642,7 @@ inline uint64_t GPUVertexHash( const bvhvec4slice& verts, const uint32_t* indice
 
 inline void GPUFillTriangle( GPUTriangle& t, const BVH& bvh, const uint32_t prim, const bool last )
 {
-	const bvhvec4 &a = GPUVertex( bvh, prim, 0 ), &b = GPUVertex( bvh, prim, 1 ), &c = GPUVertex( bvh, prim, 2 );
+	const bvhvec3 a = GPUVertex( bvh, prim, 0 ), b = GPUVertex( bvh, prim, 1 ), c = GPUVertex( bvh, prim, 2 );
 	t = GPUTriangle{ a.x, a.y, a.z, prim, b.x, b.y, b.z, last ? 1u : 0u, c.x, c.y, c.z, 0 };
 }
 
@@ -5524,22 +5541,16 @@ struct TriangleFetch
 {
 	const bvhvec4slice& verts;
 	const uint32_t* indices;
-	TINYBVH_INLINE void Get( uint32_t prim, const bvhvec4*& a, const bvhvec4*& b, const bvhvec4*& c ) const
+	TINYBVH_INLINE void Get( uint32_t prim, const float*& a, const float*& b, const float*& c ) const  // x, y, z each
 	{
 #ifndef NO_INDEXED_GEOMETRY
 		if (indices)
 		{
-			a = &verts[indices[prim * 3]], b = &verts[indices[prim * 3 + 1]], c = &verts[indices[prim * 3 + 2]];
+			a = VertexAt( verts, indices[prim * 3] ), b = VertexAt( verts, indices[prim * 3 + 1] ), c = VertexAt( verts, indices[prim * 3 + 2] );
 			return;
 		}
 #endif
-		a = &verts[prim * 3], b = &verts[prim * 3 + 1], c = &verts[prim * 3 + 2];
-	}
-	TINYBVH_INLINE void Get( uint32_t prim, const float*& a, const float*& b, const float*& c ) const
-	{
-		const bvhvec4 *va, *vb, *vc;
-		Get( prim, va, vb, vc );
-		a = &va->x, b = &vb->x, c = &vc->x;
+		a = VertexAt( verts, prim * 3 ), b = VertexAt( verts, prim * 3 + 1 ), c = VertexAt( verts, prim * 3 + 2 );
 	}
 };
 
@@ -6008,9 +6019,9 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 		const detail::TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
 		for (uint32_t i = 0; i < bvh.idxCount; i++)
 		{
-			const bvhvec4 *a, *b, *c;
+			const float *a, *b, *c;
 			fetch.Get( bvh.primIdx[i], a, b, c );
-			tris[i * 3] = *a, tris[i * 3 + 1] = *b, tris[i * 3 + 2] = *c;
+			tris[i * 3] = bvhvec4( a[0], a[1], a[2], 0 ), tris[i * 3 + 1] = bvhvec4( b[0], b[1], b[2], 0 ), tris[i * 3 + 2] = bvhvec4( c[0], c[1], c[2], 0 );
 		}
 	}
 	if (bvh.bvhNode[0].isLeaf()) { rootCount = bvh.bvhNode[0].triCount; return true; }
@@ -7361,9 +7372,9 @@ bool BVH::IntersectSphere( const bvhvec3& pos, const float r ) const
 			if (!node.isLeaf()) { stack[sp++] = node.leftFirst + 1, n = node.leftFirst; continue; }
 			for (uint32_t i = 0; i < node.triCount; i++)
 			{
-				const bvhvec4 *a, *b, *c;
+				const float *a, *b, *c;
 				fetch.Get( primIdx[node.leftFirst + i], a, b, c );
-				if (detail::PointTriangleDist2( p, detail::ToDbl3( *a ), detail::ToDbl3( *b ), detail::ToDbl3( *c ) ) <= r2) return true;
+				if (detail::PointTriangleDist2( p, { a[0], a[1], a[2] }, { b[0], b[1], b[2] }, { c[0], c[1], c[2] } ) <= r2) return true;
 			}
 		}
 		if (sp == 0) return false;
@@ -7682,10 +7693,10 @@ bool BVH::Validate( std::string* reason ) const
 // ends the walk down that branch. Triangles are clipped to boxes in double (Sutherland-Hodgman).
 namespace detail {
 
-inline double ClippedTriangleArea( const bvhvec4& a, const bvhvec4& b, const bvhvec4& c, const bvhvec3& lo, const bvhvec3& hi )
+inline double ClippedTriangleArea( const bvhvec3& a, const bvhvec3& b, const bvhvec3& c, const bvhvec3& lo, const bvhvec3& hi )
 {
 	double poly[2][9][3];
-	const bvhvec4* v[3] = { &a, &b, &c };
+	const bvhvec3* v[3] = { &a, &b, &c };
 	for (int i = 0; i < 3; i++) poly[0][i][0] = v[i]->x, poly[0][i][1] = v[i]->y, poly[0][i][2] = v[i]->z;
 	int count = 3, cur = 0;
 	for (int plane = 0; plane < 6 && count > 0; plane++)  // keep the side inside min (0..2) / max (3..5)
@@ -7761,11 +7772,11 @@ float BVH::EPOCost() const
 			if (r > 0 && refs[r].prim == refs[r - 1].prim) continue;  // once per triangle, by its first reference
 			uint32_t last = r;
 			while (last + 1 < idxCount && refs[last + 1].prim == refs[r].prim) last++;
-			const bvhvec4 *v0, *v1, *v2;
-			fetch.Get( refs[r].prim, v0, v1, v2 );
-			const bvhvec3 tlo = tinybvh_min( tinybvh_min( bvhvec3( *v0 ), bvhvec3( *v1 ) ), bvhvec3( *v2 ) );
-			const bvhvec3 thi = tinybvh_max( tinybvh_max( bvhvec3( *v0 ), bvhvec3( *v1 ) ), bvhvec3( *v2 ) );
-			partArea[ti] += 0.5 * tinybvh_length( tinybvh_cross( bvhvec3( *v1 ) - bvhvec3( *v0 ), bvhvec3( *v2 ) - bvhvec3( *v0 ) ) );
+			const float *p0, *p1, *p2;
+			fetch.Get( refs[r].prim, p0, p1, p2 );
+			const bvhvec3 v0( p0[0], p0[1], p0[2] ), v1( p1[0], p1[1], p1[2] ), v2( p2[0], p2[1], p2[2] );
+			const bvhvec3 tlo = tinybvh_min( tinybvh_min( v0, v1 ), v2 ), thi = tinybvh_max( tinybvh_max( v0, v1 ), v2 );
+			partArea[ti] += 0.5 * tinybvh_length( tinybvh_cross( v1 - v0, v2 - v0 ) );
 			uint32_t top = 0;
 			st[top++] = 0;
 			while (top > 0)
@@ -7778,7 +7789,7 @@ float BVH::EPOCost() const
 				{
 					if (thi.x < node.aabbMin.x || thi.y < node.aabbMin.y || thi.z < node.aabbMin.z || tlo.x > node.aabbMax.x ||
 						tlo.y > node.aabbMax.y || tlo.z > node.aabbMax.z) continue;
-					const double area = detail::ClippedTriangleArea( *v0, *v1, *v2, node.aabbMin, node.aabbMax );
+					const double area = detail::ClippedTriangleArea( v0, v1, v2, node.aabbMin, node.aabbMax );
 					if (area <= 0) continue;
 					partEPO[ti] += area * ( node.isLeaf() ? (double)c_int * node.triCount : (double)c_trav );
 				}
@@ -7835,7 +7846,7 @@ inline uint64_t InputFingerprint( const BuildInput& in )
 {
 	uint64_t h = Checksum( &in.primCount, 4 );
 	const uint32_t vertices = in.indices ? in.verts.count : in.primCount * 3;
-	for (uint32_t i = 0; i < vertices && in.verts; i++) h = Checksum( &in.verts[i].x, 12, h );
+	for (uint32_t i = 0; i < vertices && in.verts; i++) h = Checksum( VertexAt( in.verts, i ), 12, h );
 	if (in.indices) h = Checksum( in.indices, (size_t)in.primCount * 3 * sizeof( uint32_t ), h );
 	return h;
 }

@@ -72,6 +72,60 @@ TEST_P( SceneBuild, EveryInputFormGivesIdenticalHits )
 	{ BVH b; b.Build( bvhvec4slice( pos48.data(), vc, 48 ), mesh.indices.data(), n ); same( b, "Build(slice stride 48, indices, n)" ); }
 }
 
+// A rasterizer's vertex buffer (the advanced manual's case for slices): x, y, z followed by other
+// attributes, packed (strides 12, 20, 24), only 4-byte aligned. Every layout built from it gives the
+// hits of the aligned input, and Refit works on it. Data or stride that is not a multiple of 4 is
+// refused with a reason, leaving an empty and usable BVH.
+TEST_P( SceneBuild, PackedStridesNeedOnlyFloatAlignment )
+{
+	TBT_LOAD_SCENE( mesh, GetParam() );
+	const uint32_t n = mesh.triCount;
+	const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), n );
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), n, bounds, tbt::TestRayCount( 20000 ), 78 );
+	BVH reference;
+	reference.Build( mesh.tris.data(), n );
+	tinybvh::BVH8_CPU wideRef;
+	wideRef.Build( mesh.tris.data(), n );
+	const std::vector<tbt::LibHit> want = tbt::TraceClosest( reference, rays ), wantWide = tbt::TraceClosest( wideRef, rays );
+	for (uint32_t stride : { 12u, 20u, 24u })
+	{
+		std::vector<uint8_t> bytes( (size_t)n * 3 * stride + 8, 0xff );  // 0xff..: NaN in the other attributes
+		uint8_t* base = bytes.data() + 4;  // 4-byte aligned, not 16
+		if (( (uintptr_t)base & 15 ) == 0) base += 4;
+		for (uint32_t i = 0; i < n * 3; i++) memcpy( base + (size_t)i * stride, &mesh.tris[i].x, 12 );
+		const bvhvec4slice packed( (const bvhvec4*)(const void*)base, n * 3, stride );
+		std::string why;
+		BVH b;
+		b.Build( packed );
+		ASSERT_TRUE( tbt::ValidBVH( b ) ) << "stride " << stride;
+		EXPECT_TRUE( tbt::IdenticalHits( want, tbt::TraceClosest( b, rays ), &why ) ) << "stride " << stride << ": " << why;
+		EXPECT_TRUE( b.Refit() ) << b.LastError();
+		EXPECT_TRUE( tbt::IdenticalHits( want, tbt::TraceClosest( b, rays ), &why ) ) << "stride " << stride << " after Refit: " << why;
+		tinybvh::BVH8_CPU wide;
+		wide.Build( packed );
+		EXPECT_TRUE( tbt::IdenticalHits( wantWide, tbt::TraceClosest( wide, rays ), &why ) ) << "BVH8_CPU, stride " << stride << ": " << why;
+		tinybvh::BVH_SoA soa;
+		soa.Build( packed );
+		EXPECT_TRUE( tbt::IdenticalHits( want, tbt::TraceClosest( soa, rays ), &why ) ) << "BVH_SoA, stride " << stride << ": " << why;
+	}
+	std::vector<uint8_t> bytes( (size_t)n * 3 * 16 + 16 );
+	const bvhvec4slice odd[2] = { bvhvec4slice( (const bvhvec4*)(const void*)( bytes.data() + 2 ), n * 3, 16 ),
+		bvhvec4slice( (const bvhvec4*)(const void*)bytes.data(), n * 3 - 3, 13 ) };
+	for (const bvhvec4slice& s : odd)
+	{
+		BVH b;
+		b.Build( s );
+		EXPECT_NE( std::string( b.LastError() ).find( "4-byte aligned" ), std::string::npos ) << b.LastError();
+		EXPECT_EQ( b.idxCount, 0u );
+		tinybvh::Ray r( bvhvec3( 0, 0, -1e3f ), bvhvec3( 0, 0, 1 ) );
+		b.Intersect( r );
+		EXPECT_EQ( r.hit.t, 1e30f );
+		b.Build( mesh.tris.data(), n );  // usable afterwards
+		EXPECT_TRUE( tbt::ValidBVH( b ) );
+		EXPECT_STREQ( b.LastError(), "" );
+	}
+}
+
 TEST_P( SceneBuild, BuildQuickMatchesBruteForce )
 {
 	TBT_LOAD_SCENE( mesh, GetParam() );
