@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -415,7 +416,9 @@ TreeWalk WalkTree( const tinybvh::BVH& bvh, bool checkTriangles )
 				for (int c = 0; c < 3; c++)
 				{
 					const uint32_t vi = bvh.vertIdx ? bvh.vertIdx[p * 3 + c] : p * 3 + c;
-					const tinybvh::bvhvec4& v = bvh.verts[vi];
+					float f[3];  // (a packed slice is only 4-byte aligned: no bvhvec4 reference)
+					memcpy( f, bvh.verts.data + (size_t)bvh.verts.stride * vi, 12 );
+					const tinybvh::bvhvec3 v( f[0], f[1], f[2] );
 					if (v.x < n.aabbMin.x || v.y < n.aabbMin.y || v.z < n.aabbMin.z || v.x > n.aabbMax.x ||
 						v.y > n.aabbMax.y || v.z > n.aabbMax.z)
 						fail( "leaf " + std::to_string( it.node ) + " " + NodeText( n ) + " does not contain vertex " +

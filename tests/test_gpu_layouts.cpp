@@ -66,7 +66,9 @@ Box Dequantised( float px, float py, float pz, uint32_t e, const uint32_t* lo, c
 		{
 			const size_t vi = bvh.vertIdx ? bvh.vertIdx[p * 3 + k] : (size_t)p * 3 + k;
 			const float* v = &( &tris[i].v0x )[4 * k];
-			if (v[0] != bvh.verts[vi].x || v[1] != bvh.verts[vi].y || v[2] != bvh.verts[vi].z)
+			float w[3];  // the slice's x, y, z without a bvhvec4 reference (it may be only 4-byte aligned)
+			memcpy( w, bvh.verts.data + (size_t)bvh.verts.stride * vi, 12 );
+			if (v[0] != w[0] || v[1] != w[1] || v[2] != w[2])
 				return ::testing::AssertionFailure() << "triangle " << i << " vertex " << k << " differs from prim " << p;
 		}
 	}
