@@ -856,12 +856,30 @@ private:
 
 // ==== [layout.mbvh] ================================================================================
 
+namespace detail {
+/// The cost model of the SAH-optimal collapse (MBVH::ConvertFrom with leafPrims > 0): a wide node
+/// costs kNodeCost times its surface area, a leaf its area times Leaf( prims ), paid per block of 4
+/// triangles (the CPU layouts' leaf blocks), two blocks tested at once (AVX) at kPairCost.
+/// Measured with BVH8_CPU over BuildHQ trees (bench_wide: samurai_monastry outside and inside,
+/// bunny, 27 bunnies; best of 15 passes): node 1, block 1, pair 1.3 is 2-16% faster than the greedy
+/// collapse; a pair at 1.6 or 2, a block at 0.5 or 1.5, or a node at 1.5 gain less.
+struct WideCollapseCost
+{
+	static constexpr double kNodeCost = 1.0, kBlockCost = 1.0, kPairCost = 1.3;
+	static double Leaf( uint32_t prims )
+	{
+		const uint32_t blocks = ( prims + 3 ) / 4;
+		return ( blocks / 2 ) * kPairCost + ( blocks & 1 ) * kBlockCost;
+	}
+};
+} // namespace detail
 
 /// MBVH<M> (M = 4 or 8): the binary BVH collapsed into an M-wide tree, each node taking the children
 /// of its largest-area descendants until it has M ("Getting Rid of Packets", Wald, Benthin, Boulos
-/// 2008; "Shallow Bounding Volume Hierarchies", Dammertz et al. 2008). The general wide tree that
-/// every wide layout (BVH4_CPU, BVH8_CPU, BVH4_GPU, BVH8_CWBVH) converts from. Leaves are the leaves of
-/// the source tree (no leaf is split or merged) and reference bvh.primIdx. Traversal here is plain
+/// 2008; "Shallow Bounding Volume Hierarchies", Dammertz et al. 2008), or, for the CPU wide layouts,
+/// by the SAH-optimal collapse of Ylitie et al. 2017 (see ConvertFrom). The general wide tree that
+/// every wide layout (BVH4_CPU, BVH8_CPU, BVH4_GPU, BVH8_CWBVH) converts from. Leaves reference
+/// bvh.primIdx; no leaf of the source is split. Traversal here is plain
 /// C++ with the watertight triangle test: the same hits as BVH::Intersect; it is the reference the
 /// CPU layouts are checked against, not the fast path.
 template <int M> class MBVH : public BVHBase, public detail::ConvertedBuilds<MBVH<M>>
@@ -888,8 +906,10 @@ public:
 	~MBVH();
 	/// Collapses source (copied into bvh first unless it is bvh itself). Build/BuildHQ/BuildAVX (from
 	/// detail::ConvertedBuilds) build bvh and call this. False (LastError) when out of memory.
-	/// leafPrims > 0: a subtree of at most leafPrims primitives whose references are contiguous in
-	/// bvh.primIdx (true of every builder's tree) becomes one leaf; 0 keeps the source's leaves.
+	/// leafPrims 0 keeps the source's leaves (greedy collapse by area). leafPrims > 0: the SAH-optimal
+	/// collapse, which may also turn a subtree of at most leafPrims primitives whose references are
+	/// contiguous in bvh.primIdx (true of every builder's tree) into one leaf, where its cost model
+	/// (4-triangle blocks, see [convert.wide]) says that is cheaper.
 	bool ConvertFrom( const BVH& source, uint32_t leafPrims = 0 );
 	/// Closest hit, the same answer as BVH::Intersect; returns the number of nodes visited.
 	int32_t Intersect( Ray& ray ) const;
@@ -1044,11 +1064,11 @@ public:
 	/// Bytes of this layout's own arrays (nodes and leaf blocks), without mbvh and bvh.
 	size_t UsedBytes() const { return (size_t)usedNodes * sizeof( Node ) + (size_t)usedBlocks * sizeof( LeafBlock ); }
 
-	/// Subtrees of at most this many primitives become one leaf when collapsing a BVH (the tree's own
-	/// leaves are kept whatever their size). 8 (two blocks, tested at once by BVH8_CPU with AVX)
-	/// rather than 4: fewer, fuller nodes, 62 instead of 77 bytes per triangle on samurai_monastry,
-	/// 1.2-1.3x faster on 1.9M triangles (27 bunnies) and no slower on bunny / samurai_monastry;
-	/// 12-16 is faster still on the 27 bunnies but up to 20% slower inside samurai_monastry.
+	/// Subtrees of at most this many primitives may become one leaf when collapsing a BVH: the
+	/// SAH-optimal collapse (MBVH::ConvertFrom) decides per subtree; the tree's own leaves are kept
+	/// whatever their size. 8 (two blocks, tested at once by BVH8_CPU with AVX) rather than 4: fewer,
+	/// fuller nodes, 1.2-1.3x faster on 1.9M triangles (27 bunnies) with the greedy collapse; with
+	/// the SAH-optimal one 16 measures the same as 8 (bench_wide, samurai_monastry, bunny, 27 bunnies).
 	uint32_t leafPrims = 8;
 	MBVH<W> mbvh;                            // the wide tree this layout was converted from
 	BVH& bvh = mbvh.bvh;                     // ... and the binary BVH under it
@@ -4275,10 +4295,19 @@ bool BVH::Optimize( uint32_t iterations, bool extreme, OptimizeProgress progress
 
 template <int M> MBVH<M>::~MBVH() { Free( mbvhNode ); }
 
-// Collapse (Wald et al. 2008): a wide node starts with the two children of its binary node and
-// repeatedly replaces its interior child of largest surface area by that child's two children,
-// until it has M children or only leaves. Taking the largest first removes the boxes that rays
-// visit most often. Each wide node maps to a distinct binary node, so bvh.usedNodes slots suffice.
+// Two collapses. Greedy (Wald et al. 2008), for leafPrims 0: a wide node starts with the two
+// children of its binary node and repeatedly replaces its interior child of largest surface area
+// by that child's two children, until it has M children or only leaves. Taking the largest first
+// removes the boxes that rays visit most often. SAH-optimal (Ylitie, Karras, Laine 2017, "Efficient
+// Incoherent Ray Traversal on GPUs Through Compressed Wide BVHs", section 4.1), for leafPrims > 0:
+// dynamic programming over the binary tree chooses which binary nodes become wide nodes, which
+// subtrees become leaves and how the slots of a wide node are shared among its descendants, for the
+// lowest wide-tree cost. cost(n, k): the least cost of the subtree n as at most k children of one
+// wide node; cost(n, 1) is n as a leaf or as a wide node (kNodeCost * area + its children in M
+// slots); cost(n, k) for k > 1 also allows giving k - j slots to one child and j to the other.
+// Either way each wide node maps to a distinct binary node, so bvh.usedNodes slots suffice. The
+// cost model: detail::WideCollapseCost ([layout.mbvh]).
+
 template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrims )
 {
 	lastError[0] = 0;
@@ -4302,14 +4331,23 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 		return true;
 	}
 	const BVH::BVHNode* src = bvh.bvhNode;
-	// With leafPrims: per binary node, the range of primIdx its subtree covers, when contiguous.
+	// With leafPrims: per binary node, the range of primIdx its subtree covers, when contiguous, and
+	// the tables of the SAH-optimal collapse: cost[n * M + k - 1] = cost(n, k); split[n * M + k - 1]:
+	// the slots of the left child in cost(n, k), 0 where cost(n, k - 1) is as low (k > 1), and for
+	// k = 1: 1 where n is best a wide node, 0 a leaf; nodeSplit[n]: the left child's slots when n
+	// is a wide node.
 	struct Range { uint32_t first, count; };
 	Range* range = nullptr;
+	double* cost = nullptr;  // one allocation: cost, range, a node order, split, nodeSplit
+	uint8_t *split = nullptr, *nodeSplit = nullptr;
+	const size_t slots = bvh.usedNodes;
 	if (leafPrims > 0)
 	{
-		range = (Range*)Allocate( (size_t)bvh.usedNodes * ( sizeof( Range ) + sizeof( uint32_t ) ) );
-		if (!range) return false;
-		uint32_t* order = (uint32_t*)( range + bvh.usedNodes );
+		cost = (double*)Allocate( slots * ( M * sizeof( double ) + sizeof( Range ) + sizeof( uint32_t ) + M + 1 ) );
+		if (!cost) return false;
+		range = (Range*)( cost + slots * M );
+		uint32_t* order = (uint32_t*)( range + slots );
+		split = (uint8_t*)( order + slots ), nodeSplit = split + slots * M;
 		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
 		stack[sp++] = 0;
 		while (sp > 0)  // depth-first order; walked backwards, children come before parents
@@ -4319,22 +4357,85 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 			if (!src[i].isLeaf() && sp + 2 <= TINYBVH_MAX_DEPTH + 2) stack[sp++] = src[i].leftFirst, stack[sp++] = src[i].leftFirst + 1;
 		}
 		const uint32_t broken = 0xffffffffu;  // count of a subtree whose references are not contiguous
+		typedef detail::WideCollapseCost Cost;
 		while (count-- > 0)
 		{
-			const BVH::BVHNode& n = src[order[count]];
-			Range& r = range[order[count]];
-			if (n.isLeaf()) { r = { n.leftFirst, n.triCount }; continue; }
+			const uint32_t i = order[count];
+			const BVH::BVHNode& n = src[i];
+			Range& r = range[i];
+			double* c = cost + i * (size_t)M;
+			uint8_t* s = split + i * (size_t)M;
+			const double area = detail::HalfArea( n.aabbMin, n.aabbMax );
+			if (n.isLeaf())
+			{
+				r = { n.leftFirst, n.triCount };
+				for (int k = 0; k < M; k++) c[k] = area * Cost::Leaf( n.triCount ), s[k] = 0;
+				continue;
+			}
 			const Range &a = range[n.leftFirst], &b = range[n.leftFirst + 1];
 			const bool joined = a.count != broken && b.count != broken && ( a.first + a.count == b.first || b.first + b.count == a.first );
 			r = { std::min( a.first, b.first ), joined ? a.count + b.count : broken };
+			const double *L = cost + n.leftFirst * (size_t)M, *R = L + M;
+			double shared[M + 1];  // shared[k]: both children in k slots, the best division
+			uint8_t left[M + 1];
+			for (int k = 2; k <= M; k++)
+			{
+				shared[k] = std::numeric_limits<double>::infinity(), left[k] = 1;
+				for (int j = 1; j < k; j++) if (L[j - 1] + R[k - j - 1] < shared[k]) shared[k] = L[j - 1] + R[k - j - 1], left[k] = (uint8_t)j;
+			}
+			const double asNode = Cost::kNodeCost * area + shared[M];
+			const double asLeaf = r.count <= leafPrims ? area * Cost::Leaf( r.count ) : std::numeric_limits<double>::infinity();
+			c[0] = std::min( asNode, asLeaf ), s[0] = asLeaf <= asNode ? 0 : 1, nodeSplit[i] = left[M];
+			for (int k = 2; k <= M; k++)
+			{
+				if (shared[k] < c[k - 2]) c[k - 1] = shared[k], s[k - 1] = left[k];
+				else c[k - 1] = c[k - 2], s[k - 1] = 0;
+			}
 		}
 	}
-	auto isLeaf = [&]( uint32_t i ) { return src[i].isLeaf() || ( range && range[i].count <= leafPrims ); };
+	auto isLeaf = [&]( uint32_t i ) { return src[i].isLeaf() || ( split && split[i * (size_t)M] == 0 ); };
 	auto init = [&]( MBVHNode& dst, uint32_t i ) {
 		memset( &dst, 0, sizeof( MBVHNode ) );
 		dst.aabbMin = src[i].aabbMin, dst.aabbMax = src[i].aabbMax;
 		if (src[i].isLeaf()) dst.firstTri = src[i].leftFirst, dst.triCount = src[i].triCount;
 		else if (isLeaf( i )) dst.firstTri = range[i].first, dst.triCount = range[i].count;
+	};
+	// The children of wide node i: its binary children, each given its slots, descended while a
+	// subtree's slots are divided among its own children (SAH-optimal) or the largest interior child
+	// opened until there are M (greedy).
+	auto gather = [&]( uint32_t i, uint32_t* child ) {
+		uint32_t count = 0;
+		if (split)
+		{
+			struct Share { uint32_t node, k; } todo[M + 1];
+			uint32_t top = 0;
+			const uint32_t l = src[i].leftFirst, j = nodeSplit[i];
+			todo[top++] = { l + 1, M - j }, todo[top++] = { l, j };
+			while (top > 0)
+			{
+				Share t = todo[--top];
+				while (t.k > 1 && !src[t.node].isLeaf() && split[t.node * (size_t)M + t.k - 1] == 0) t.k--;
+				if (t.k == 1 || src[t.node].isLeaf()) { child[count++] = t.node; continue; }
+				const uint32_t lj = split[t.node * (size_t)M + t.k - 1], cl = src[t.node].leftFirst;
+				todo[top++] = { cl + 1, t.k - lj }, todo[top++] = { cl, lj };
+			}
+			return count;
+		}
+		child[0] = src[i].leftFirst, child[1] = child[0] + 1, count = 2;
+		while (count < M)  // open the largest interior child
+		{
+			int best = -1;
+			double bestArea = -1;
+			for (uint32_t c = 0; c < count; c++) if (!isLeaf( child[c] ))
+			{
+				const double a = detail::HalfArea( src[child[c]].aabbMin, src[child[c]].aabbMax );
+				if (a > bestArea) bestArea = a, best = (int)c;
+			}
+			if (best < 0) break;
+			const uint32_t opened = child[best];
+			child[best] = src[opened].leftFirst, child[count++] = src[opened].leftFirst + 1;
+		}
+		return count;
 	};
 	init( mbvhNode[0], 0 );
 	struct Item { uint32_t src, dst; } stack[TINYBVH_MAX_DEPTH * M + 1];
@@ -4343,21 +4444,8 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 	while (sp > 0)
 	{
 		const Item it = stack[--sp];
-		uint32_t child[M], count = 2;
-		child[0] = src[it.src].leftFirst, child[1] = child[0] + 1;
-		while (count < M)  // open the largest interior child
-		{
-			int best = -1;
-			double bestArea = -1;
-			for (uint32_t i = 0; i < count; i++) if (!isLeaf( child[i] ))
-			{
-				const double a = detail::HalfArea( src[child[i]].aabbMin, src[child[i]].aabbMax );
-				if (a > bestArea) bestArea = a, best = (int)i;
-			}
-			if (best < 0) break;
-			const uint32_t opened = child[best];
-			child[best] = src[opened].leftFirst, child[count++] = src[opened].leftFirst + 1;
-		}
+		uint32_t child[M];
+		const uint32_t count = gather( it.src, child );
 		MBVHNode& node = mbvhNode[it.dst];
 		node.childCount = count;
 		for (uint32_t i = 0; i < count; i++)
@@ -4368,7 +4456,7 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 			if (!isLeaf( child[i] )) stack[sp++] = { child[i], dst };
 		}
 	}
-	Free( range );
+	Free( cost );
 	return true;
 }
 

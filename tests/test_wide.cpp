@@ -225,6 +225,115 @@ TEST( Wide, CollapseFillsNodesAndKeepsEveryPrimitive )
 	EXPECT_GT( b8.UsedBytes(), 0u );
 }
 
+// The SAH-optimal collapse (leafPrims > 0) against its cost model, which the test evaluates itself:
+// on small trees its cost equals the least cost over every way to collapse them, found by
+// enumerating the cuts of each binary subtree (the sets of at most 8 descendants that cover it);
+// on the shared scenes it is never above the greedy collapse (leafPrims 0), one of those ways.
+namespace
+{
+typedef tinybvh::detail::WideCollapseCost WideCost;
+double Area( const bvhvec3& lo, const bvhvec3& hi )
+{
+	const double dx = (double)hi.x - lo.x, dy = (double)hi.y - lo.y, dz = (double)hi.z - lo.z;
+	return dx >= 0 && dy >= 0 && dz >= 0 ? dx * dy + dy * dz + dz * dx : 0;
+}
+double CollapsedCost( const tinybvh::MBVH<8>& m, uint32_t i = 0 )
+{
+	const auto& n = m.mbvhNode[i];
+	if (n.isLeaf()) return Area( n.aabbMin, n.aabbMax ) * WideCost::Leaf( n.triCount );
+	double c = WideCost::kNodeCost * Area( n.aabbMin, n.aabbMax );
+	for (uint32_t k = 0; k < n.childCount; k++) c += CollapsedCost( m, n.child[k] );
+	return c;
+}
+struct BruteCollapse
+{
+	const tinybvh::BVH& bvh;
+	uint32_t leafPrims;
+	std::vector<double> best;  // per binary node: least cost as one child slot (a leaf or a wide node)
+	std::vector<uint32_t> prims;
+	uint32_t Prims( uint32_t i )
+	{
+		const auto& n = bvh.bvhNode[i];
+		return prims[i] = n.isLeaf() ? n.triCount : Prims( n.leftFirst ) + Prims( n.leftFirst + 1 );
+	}
+	// Every cut of subtree i with at most 'room' members, as lists of nodes.
+	void Cuts( uint32_t i, uint32_t room, std::vector<std::vector<uint32_t>>& out )
+	{
+		out.push_back( { i } );
+		const auto& n = bvh.bvhNode[i];
+		if (n.isLeaf() || room < 2) return;
+		std::vector<std::vector<uint32_t>> left, right;
+		Cuts( n.leftFirst, room - 1, left );
+		for (const auto& a : left)
+		{
+			right.clear();
+			Cuts( n.leftFirst + 1, room - (uint32_t)a.size(), right );
+			for (const auto& b : right) { out.push_back( a ); out.back().insert( out.back().end(), b.begin(), b.end() ); }
+		}
+	}
+	double Best( uint32_t i )
+	{
+		const auto& n = bvh.bvhNode[i];
+		const double area = Area( n.aabbMin, n.aabbMax );
+		if (n.isLeaf()) return best[i] = area * WideCost::Leaf( n.triCount );
+		Best( n.leftFirst ), Best( n.leftFirst + 1 );
+		std::vector<std::vector<uint32_t>> left, right;
+		double children = 1e300;
+		Cuts( n.leftFirst, 7, left );
+		for (const auto& a : left)
+		{
+			right.clear();
+			Cuts( n.leftFirst + 1, 8 - (uint32_t)a.size(), right );
+			double ca = 0;
+			for (uint32_t c : a) ca += best[c];
+			for (const auto& b : right)
+			{
+				double cb = ca;
+				for (uint32_t c : b) cb += best[c];
+				children = std::min( children, cb );
+			}
+		}
+		const double asNode = WideCost::kNodeCost * area + children;
+		return best[i] = prims[i] <= leafPrims ? std::min( asNode, area * WideCost::Leaf( prims[i] ) ) : asNode;
+	}
+	double Run()
+	{
+		best.assign( bvh.usedNodes, 0 ), prims.assign( bvh.usedNodes, 0 );
+		Prims( 0 );
+		return Best( 0 );
+	}
+};
+} // namespace
+
+TEST( Wide, SAHOptimalCollapseIsOptimal )
+{
+	for (uint64_t seed = 1; seed <= 12; seed++)
+	{
+		const tbt::Shape soup = tbt::RandomSoup( 40 + 10 * (uint32_t)seed, 0.3f, seed );
+		const std::vector<float> flat = soup.Flat4();
+		tinybvh::MBVH<8> m;
+		m.bvh.BuildQuick( (const bvhvec4*)flat.data(), soup.TriCount() );  // midpoint splits: uneven, deep trees
+		for (uint32_t leafPrims : { 1u, 4u, 8u, 13u })
+		{
+			ASSERT_TRUE( m.ConvertFrom( m.bvh, leafPrims ) );
+			std::string why;
+			ASSERT_TRUE( m.Validate( &why ) ) << why;
+			const double got = CollapsedCost( m ), want = BruteCollapse{ m.bvh, leafPrims, {}, {} }.Run();
+			EXPECT_NEAR( got, want, 1e-9 * want ) << "seed " << seed << " leafPrims " << leafPrims;
+		}
+	}
+	for (const std::string& name : tbt::SceneNames())
+	{
+		TBT_LOAD_SCENE( mesh, name );
+		tinybvh::MBVH<8> greedy, optimal;
+		greedy.Build( mesh.tris.data(), mesh.triCount );
+		ASSERT_TRUE( optimal.ConvertFrom( greedy.bvh, 8 ) );
+		std::string why;
+		ASSERT_TRUE( optimal.Validate( &why ) ) << name << ": " << why;
+		EXPECT_LT( CollapsedCost( optimal ), CollapsedCost( greedy ) ) << name;
+	}
+}
+
 // Triangles halving in size towards a corner: a tree at the depth limit.
 TEST( Wide, DeepTree )
 {
