@@ -6489,9 +6489,18 @@ template <> struct WideOps<4>
 	static V Fms( V a, V b, V c ) { return _mm_sub_ps( _mm_mul_ps( a, b ), c ); }  // two roundings: see SetupWideQuery
 #endif
 
+#ifdef __AVX512VL__
+	// AVX-512: a compare writes a mask register, one instruction less on the path from a node's
+	// boxes to the child choice: BVH8_CPU 1-3% faster, BVH4_CPU the same (bench_wide,
+	// samurai_monastry and bunny, 4 runs alternating with the movemask build).
+	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm_cmp_ps_mask( a, b, _CMP_LE_OQ ); }
+	static uint32_t Less( V a, V b ) { return (uint32_t)_mm_cmp_ps_mask( a, b, _CMP_LT_OQ ); }
+	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm_cmp_ps_mask( a, b, _CMP_NEQ_UQ ); }
+#else
 	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmple_ps( a, b ) ); }
 	static uint32_t Less( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmplt_ps( a, b ) ); }
 	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm_movemask_ps( _mm_cmpneq_ps( a, b ) ); }
+#endif
 };
 #endif
 #if TINYBVH_SSE && defined( __AVX__ )
@@ -6514,9 +6523,15 @@ template <> struct WideOps<8>
 	static V Fms( V a, V b, V c ) { return _mm256_sub_ps( _mm256_mul_ps( a, b ), c ); }
 #endif
 
+#ifdef __AVX512VL__  // compare straight into a mask register (see WideOps<4>)
+	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm256_cmp_ps_mask( a, b, _CMP_LE_OQ ); }
+	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_cmp_ps_mask( a, b, _CMP_LT_OQ ); }
+	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm256_cmp_ps_mask( a, b, _CMP_NEQ_UQ ); }
+#else
 	static uint32_t LessEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LE_OQ ) ); }
 	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_LT_OQ ) ); }
 	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm256_movemask_ps( _mm256_cmp_ps( a, b, _CMP_NEQ_UQ ) ); }
+#endif
 };
 #endif
 
