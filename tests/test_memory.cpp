@@ -408,6 +408,51 @@ TEST( Memory, FailingAllocatorIsReportedAndRecovers )
 	EXPECT_TRUE( a.Clean() );
 }
 
+// The CPU wide layouts: a conversion that cannot allocate (the MBVH, its collapse tables, the nodes
+// or the leaf blocks) is reported and leaves a layout whose rays miss, also where it held a tree
+// before; the next conversion with memory recovers.
+template <class Layout> void WideConversionFailures( const char* name )
+{
+	TBT_LOAD_SCENE( teapot, "teapot" );
+	const Scene s = Rays( teapot, 2000, 4 );
+	CountingAllocator a;
+	{
+		Layout wide( a.Context() );
+		wide.bvh.Build( teapot.tris.data(), teapot.triCount );
+		ASSERT_TRUE( wide.ConvertFrom( wide.bvh ) );
+		const size_t hits = HitCount( tbt::TraceClosest( wide, s.rays ) );
+		ASSERT_GT( hits, 0u );
+		bool sawFailure = false;
+		for (long ok = 0; ok < 8; ok++)
+		{
+			a.errors.clear();
+			a.FailAfter( ok );
+			const size_t failedBefore = a.failed;
+			const bool converted = wide.ConvertFrom( wide.bvh );
+			a.FailAfter( -1 );
+			if (a.failed > failedBefore)
+			{
+				sawFailure = true;
+				EXPECT_FALSE( converted ) << name << ": allocation " << ok;
+				EXPECT_STRNE( wide.LastError(), "" ) << name << ": allocation " << ok;
+				EXPECT_EQ( HitCount( tbt::TraceClosest( wide, s.rays ) ), 0u ) << name << ": after a failed conversion rays miss";
+				EXPECT_FALSE( wide.IsOccluded( tbt::ToRay( s.rays[0] ) ) ) << name;
+			}
+			else EXPECT_TRUE( converted ) << name << ": allocation " << ok;
+			ASSERT_TRUE( wide.ConvertFrom( wide.bvh ) ) << name << ": recovery after " << ok;
+			EXPECT_EQ( HitCount( tbt::TraceClosest( wide, s.rays ) ), hits ) << name << ": recovery after " << ok;
+		}
+		EXPECT_TRUE( sawFailure ) << name << ": no allocation was failed";
+	}
+	EXPECT_TRUE( a.Clean() ) << name;
+}
+
+TEST( Memory, WideConversionFailureIsReportedAndRaysMiss )
+{
+	WideConversionFailures<tinybvh::BVH8_CPU>( "BVH8_CPU" );
+	WideConversionFailures<tinybvh::BVH4_CPU>( "BVH4_CPU" );
+}
+
 TEST( Memory, NothingButTheContextAllocates )
 {
 	TBT_LOAD_SCENE( lego, "legocar" );

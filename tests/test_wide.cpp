@@ -319,7 +319,8 @@ TEST( Wide, SAHOptimalCollapseIsOptimal )
 			std::string why;
 			ASSERT_TRUE( m.Validate( &why ) ) << why;
 			const double got = CollapsedCost( m ), want = BruteCollapse{ m.bvh, leafPrims, {}, {} }.Run();
-			EXPECT_NEAR( got, want, 1e-9 * want ) << "seed " << seed << " leafPrims " << leafPrims;
+			// (the collapse sums its costs in float: near-ties may go either way)
+			EXPECT_NEAR( got, want, 1e-5 * want ) << "seed " << seed << " leafPrims " << leafPrims;
 		}
 	}
 	for (const std::string& name : tbt::SceneNames())
