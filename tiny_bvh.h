@@ -4361,8 +4361,9 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 		}
 		const uint32_t broken = 0xffffffffu;  // count of a subtree whose references are not contiguous
 		typedef detail::WideCollapseCost Cost;
-		// Costs in float, relative to the root's area (so they stay finite for huge coordinates):
-		// half the memory traffic of double, the table being most of the collapse's time.
+		// Costs in float (half the table of double), relative to the root's area so that they stay
+		// finite for huge coordinates. (Neither this nor skipping the flat k changed the collapse's
+		// time measurably: samurai_monastry 6.5-7 ms against 3.5 for the greedy collapse.)
 		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
 		while (count-- > 0)
 		{
