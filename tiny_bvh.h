@@ -4338,19 +4338,16 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 	// is a wide node.
 	struct Range { uint32_t first, count; };
 	Range* range = nullptr;
-	float* cost = nullptr;  // one allocation: cost, range, a node order, split, nodeSplit, useful
+	float* cost = nullptr;  // one allocation: cost, range, a node order, split, nodeSplit
 	uint8_t *split = nullptr, *nodeSplit = nullptr;
 	const size_t slots = bvh.usedNodes;
 	if (leafPrims > 0)
 	{
-		cost = (float*)Allocate( slots * ( M * sizeof( float ) + sizeof( Range ) + sizeof( uint32_t ) + M + 2 ) );
+		cost = (float*)Allocate( slots * ( M * sizeof( float ) + sizeof( Range ) + sizeof( uint32_t ) + M + 1 ) );
 		if (!cost) { usedNodes = 0, triCount = idxCount = 0; return false; }  // reported; rays miss
 		range = (Range*)( cost + slots * M );
 		uint32_t* order = (uint32_t*)( range + slots );
 		split = (uint8_t*)( order + slots ), nodeSplit = split + slots * M;
-		// useful[n]: min( M, leaves under n ); cost(n, k) is flat beyond it (no more ways to divide),
-		// so the divisions skip those k.
-		uint8_t* useful = nodeSplit + slots;
 		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
 		stack[sp++] = 0;
 		while (sp > 0)  // depth-first order; walked backwards, children come before parents
@@ -4362,8 +4359,8 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 		const uint32_t broken = 0xffffffffu;  // count of a subtree whose references are not contiguous
 		typedef detail::WideCollapseCost Cost;
 		// Costs in float (half the table of double), relative to the root's area so that they stay
-		// finite for huge coordinates. (Neither this nor skipping the flat k changed the collapse's
-		// time measurably: samurai_monastry 6.5-7 ms against 3.5 for the greedy collapse.)
+		// finite for huge coordinates. (That did not change the collapse's time measurably:
+		// samurai_monastry 6.5-7 ms against 3.5 for the greedy collapse.)
 		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
 		while (count-- > 0)
 		{
@@ -4375,7 +4372,7 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 			const float area = (float)( detail::HalfArea( n.aabbMin, n.aabbMax ) * invRoot );
 			if (n.isLeaf())
 			{
-				r = { n.leftFirst, n.triCount }, useful[i] = 1;
+				r = { n.leftFirst, n.triCount };
 				for (int k = 0; k < M; k++) c[k] = area * (float)Cost::Leaf( n.triCount ), s[k] = 0;
 				continue;
 			}
@@ -4383,22 +4380,19 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 			const bool joined = a.count != broken && b.count != broken && ( a.first + a.count == b.first || b.first + b.count == a.first );
 			r = { std::min( a.first, b.first ), joined ? a.count + b.count : broken };
 			const float *L = cost + n.leftFirst * (size_t)M, *R = L + M;
-			const int uL = useful[n.leftFirst], uR = useful[n.leftFirst + 1], u = std::min( M, uL + uR );
-			useful[i] = (uint8_t)u;
 			float shared[M + 1];  // shared[k]: both children in k slots, the best division
 			uint8_t left[M + 1];
-			for (int k = 2; k <= u; k++)  // beyond uL (uR) slots the left (right) child gains nothing
-			{
-				shared[k] = std::numeric_limits<float>::infinity(), left[k] = 1;
-				for (int j = std::max( 1, k - uR ); j <= std::min( k - 1, uL ); j++)
-					if (L[j - 1] + R[k - j - 1] < shared[k]) shared[k] = L[j - 1] + R[k - j - 1], left[k] = (uint8_t)j;
-			}
-			const float asNode = (float)Cost::kNodeCost * area + shared[u];
-			const float asLeaf = r.count <= leafPrims ? area * (float)Cost::Leaf( r.count ) : std::numeric_limits<float>::infinity();
-			c[0] = std::min( asNode, asLeaf ), s[0] = asLeaf <= asNode ? 0 : 1, nodeSplit[i] = left[u];
 			for (int k = 2; k <= M; k++)
 			{
-				if (k <= u && shared[k] < c[k - 2]) c[k - 1] = shared[k], s[k - 1] = left[k];
+				shared[k] = std::numeric_limits<float>::infinity(), left[k] = 1;
+				for (int j = 1; j < k; j++) if (L[j - 1] + R[k - j - 1] < shared[k]) shared[k] = L[j - 1] + R[k - j - 1], left[k] = (uint8_t)j;
+			}
+			const float asNode = (float)Cost::kNodeCost * area + shared[M];
+			const float asLeaf = r.count <= leafPrims ? area * (float)Cost::Leaf( r.count ) : std::numeric_limits<float>::infinity();
+			c[0] = std::min( asNode, asLeaf ), s[0] = asLeaf <= asNode ? 0 : 1, nodeSplit[i] = left[M];
+			for (int k = 2; k <= M; k++)
+			{
+				if (shared[k] < c[k - 2]) c[k - 1] = shared[k], s[k - 1] = left[k];
 				else c[k - 1] = c[k - 2], s[k - 1] = 0;
 			}
 		}
