@@ -1001,9 +1001,11 @@ namespace detail {
 /// boxes with a few W-wide instructions; children hit are visited nearest first (sorted by entry
 /// distance). Leaves are inlined into their parent as references to blocks of 4 triangles in SoA
 /// form, tested at once with a float Moeller-Trumbore test.
-/// Robustness trade-off: unlike the watertight double-precision test of BVH / MBVH, the float test
-/// can miss a ray that passes exactly through a shared edge or vertex, and its t differs from theirs
-/// in the last bits (tests/test_wide.cpp counts such rays: they are rare, well under 1e-4).
+/// Robustness: a ray whose float test lands within rounding distance of a triangle's edge (on
+/// either side) is decided by the watertight test of BVH / MBVH on the input vertices, so rays
+/// through shared edges and vertices never slip through (tests/test_wide.cpp: every ray agrees with
+/// the BVH on hit, miss and occlusion). This reads bvh.verts: like the BVH's, the vertices stay
+/// borrowed for traversal. Elsewhere the float t differs from the BVH's in the last bits.
 /// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
 /// otherwise the same loop runs on plain C++ arrays (slower, same results).
 ///
@@ -6469,6 +6471,7 @@ template <int W> struct WideOps
 	TINYBVH_WIDE_OP( Max, x > y ? x : y ) TINYBVH_WIDE_OP( Min, x < y ? x : y )
 	TINYBVH_WIDE_OP( SignOf, std::signbit( y ) ? -x : x )  // a, negated where b has its sign bit set
 #undef TINYBVH_WIDE_OP
+	static V Abs( V a ) { V r; for (int i = 0; i < W; i++) r.v[i] = std::fabs( a.v[i] ); return r; }
 	// a * b - c rounded once, as an FMA (the product of two floats is exact in double).
 	static V Fms( V a, V b, V c ) { V r; for (int i = 0; i < W; i++) r.v[i] = (float)( (double)a.v[i] * b.v[i] - c.v[i] ); return r; }
 #define TINYBVH_WIDE_CMP( name, expr ) \
@@ -6490,6 +6493,7 @@ template <> struct WideOps<4>
 	static V Max( V a, V b ) { return _mm_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm_min_ps( a, b ); }
 	static V SignOf( V a, V b ) { return _mm_xor_ps( a, _mm_and_ps( b, _mm_set1_ps( -0.0f ) ) ); }
+	static V Abs( V a ) { return _mm_andnot_ps( _mm_set1_ps( -0.0f ), a ); }
 #ifdef __FMA__
 	static V Fms( V a, V b, V c ) { return _mm_fmsub_ps( a, b, c ); }
 #else
@@ -6524,6 +6528,7 @@ template <> struct WideOps<8>
 	static V Max( V a, V b ) { return _mm256_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm256_min_ps( a, b ); }
 	static V SignOf( V a, V b ) { return _mm256_xor_ps( a, _mm256_and_ps( b, _mm256_set1_ps( -0.0f ) ) ); }
+	static V Abs( V a ) { return _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), a ); }
 #ifdef __FMA__
 	static V Fms( V a, V b, V c ) { return _mm256_fmsub_ps( a, b, c ); }
 #else
@@ -6612,13 +6617,28 @@ template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::N
 	return O::LessEq( tn, tf );
 }
 
+// The band outside a triangle's edges in which the float test of IntersectLanes does not decide
+// (see there): kEdgeBand of the determinant, or kEdgeError times the magnitude bound of the
+// barycentric products where that is larger. The products' rounding error is a few float epsilons
+// (2^-24) times that bound, dominated by the rounding of O - v0 when the origin is far from the
+// triangle (then the band widens with the distance). Measured before the band: float
+// Moeller-Trumbore lost the closest hit of 2 of 1.36M bench rays on samurai_monastry (at distance
+// 138 from a small triangle, 8e-6 from its edge) and 1 of 1.39M on bunny, and 18% of the rays at
+// the vertices and edges of an icosphere (Wide.RaysThroughSharedEdgesAndVerticesNeverMiss).
+static const float kEdgeBand = 1.0f / 65536, kEdgeError = 1.0f / 262144;  // 2^-16; 2^-18 = 64 epsilons
+
 // Moeller-Trumbore ("Fast, minimum storage ray/triangle intersection", 1997) on the 4 triangles of
 // a block: bit i set where lane i is hit at 0 < t < tmax; t, u, v per lane. The tests run on the
 // undivided values, with the sign of the determinant folded in, so the division is paid only when
 // a lane is hit. O: WideOps<4> for one block, WideOps<8> for two consecutive blocks at once (lanes
 // 4-7: the next block); load( row of b ) gives that row for O's lanes.
+// Rounding can put a ray through a shared edge outside both of its triangles (a crack). So a lane
+// that misses only by less than the rounding band (kEdgeBand) goes to 'nearEdge', and the caller
+// decides it with the watertight test of the BVH (RetestLane): a ray through an edge or a vertex
+// then hits one of its triangles, as in BVH::Intersect. Cost, measured: BVH4_CPU and BVH8_CPU 1-10%
+// slower, mostly 4-7% (the band's bound; an interleaved A/B on samurai_monastry and bunny).
 template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, Load load, const typename O::V* o4,
-	const typename O::V* d4, float tmax, float* t, float* u, float* v )
+	const typename O::V* d4, float tmax, float* t, float* u, float* v, uint32_t& nearEdge )
 {
 	typedef typename O::V V;
 	const V e1x = load( b.e1[0] ), e1y = load( b.e1[1] ), e1z = load( b.e1[2] );
@@ -6635,8 +6655,16 @@ template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const Wid
 	const V vv = O::SignOf( O::Add( O::Add( O::Mul( d4[0], qx ), O::Mul( d4[1], qy ) ), O::Mul( d4[2], qz ) ), det );
 	const V tt = O::SignOf( O::Add( O::Add( O::Mul( e2x, qx ), O::Mul( e2y, qy ) ), O::Mul( e2z, qz ) ), det );
 	const V zero = O::Set( 0 ), adet = O::SignOf( det, det );  // |det|
-	uint32_t mask = O::Less( zero, adet ) & O::LessEq( zero, uu ) & O::LessEq( zero, vv ) &
-		O::LessEq( O::Add( uu, vv ), adet ) & O::Less( zero, tt ) & O::Less( tt, O::Mul( O::Set( tmax ), adet ) );
+	auto sum = []( V x, V y, V z ) { return O::Add( O::Add( O::Abs( x ), O::Abs( y ) ), O::Abs( z ) ); };  // |x| + |y| + |z|
+	const V bound = O::Mul( sum( tx, ty, tz ), O::Add( sum( px, py, pz ), O::Mul( sum( d4[0], d4[1], d4[2] ), sum( e1x, e1y, e1z ) ) ) );
+	const V band = O::Max( O::Mul( adet, O::Set( kEdgeBand ) ), O::Mul( bound, O::Set( kEdgeError ) ) );
+	const V outer = O::Sub( zero, band ), ww = O::Sub( adet, O::Add( uu, vv ) );
+	const uint32_t loose = O::Less( zero, adet ) & O::LessEq( outer, uu ) & O::LessEq( outer, vv ) & O::LessEq( outer, ww ) &
+		O::Less( zero, tt ) & O::Less( tt, O::Mul( O::Set( tmax ), adet ) );
+	nearEdge = 0;
+	if (!loose) return 0;
+	uint32_t mask = loose & O::LessEq( zero, uu ) & O::LessEq( zero, vv ) & O::LessEq( zero, ww );
+	nearEdge = loose & ~mask;
 	if (!mask) return 0;
 	const V inv = O::Div( O::Set( 1 ), adet ), ht = O::Mul( tt, inv );
 	mask &= O::Less( ht, O::Set( tmax ) );  // after rounding, too
@@ -6645,9 +6673,25 @@ template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const Wid
 }
 
 TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
-	float* t, float* u, float* v )
+	float* t, float* u, float* v, uint32_t& nearEdge )
 {
-	return IntersectLanes<WideOps<4>>( b, []( const float* row ) { return WideOps<4>::Load( row ); }, o4, d4, tmax, t, u, v );
+	return IntersectLanes<WideOps<4>>( b, []( const float* row ) { return WideOps<4>::Load( row ); }, o4, d4, tmax, t, u, v, nearEdge );
+}
+
+// The watertight test of [trav.common] on triangle prim, for a lane IntersectLanes left undecided,
+// on the input vertices (as BVH::Intersect sees them; the block's v0 + e1 may differ from v1 in the
+// last bit, and a shared vertex must be the same in all its triangles). Rare: kept out of line, so
+// the traversal loop carries none of its state.
+#if defined( __GNUC__ ) || defined( __clang__ )
+__attribute__( ( noinline, cold ) )
+#endif
+inline bool RetestLane( const BVH& bvh, uint32_t prim, const Ray& ray, float& t, float& u, float& v )
+{
+	RayQueryT<float> q;
+	if (!SetupQueryT<float>( ray.O, ray.D, ray.rD, q )) return false;
+	const float *p0, *p1, *p2;
+	TriangleFetch{ bvh.verts, bvh.vertIdx }.Get( prim, p0, p1, p2 );
+	return IntersectTriangleT<float>( p0, p1, p2, q, t, u, v );
 }
 
 // Leaves of more than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with
@@ -6656,18 +6700,22 @@ TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>
 #if TINYBVH_SSE && defined( __AVX__ )
 template <int W> inline bool Pair( const WideLeafBlock& b ) { return ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ) != 0; }
 inline uint32_t IntersectBlockPair( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
-	float* t, float* u, float* v )
+	float* t, float* u, float* v, uint32_t& nearEdge )
 {
 	const __m256 o8[3] = { _mm256_set_m128( o4[0], o4[0] ), _mm256_set_m128( o4[1], o4[1] ), _mm256_set_m128( o4[2], o4[2] ) };
 	const __m256 d8[3] = { _mm256_set_m128( d4[0], d4[0] ), _mm256_set_m128( d4[1], d4[1] ), _mm256_set_m128( d4[2], d4[2] ) };
 	const size_t next = sizeof( WideLeafBlock ) / sizeof( float );  // the same row of the next block
 	return IntersectLanes<WideOps<8>>( b, [next]( const float* row ) {
 		return _mm256_insertf128_ps( _mm256_castps128_ps256( _mm_load_ps( row ) ), _mm_load_ps( row + next ), 1 );
-	}, o8, d8, tmax, t, u, v );
+	}, o8, d8, tmax, t, u, v, nearEdge );
 }
 #else
 template <int W> inline bool Pair( const WideLeafBlock& ) { return false; }
-inline uint32_t IntersectBlockPair( const WideLeafBlock&, const WideOps<4>::V*, const WideOps<4>::V*, float, float*, float*, float* ) { return 0; }
+inline uint32_t IntersectBlockPair( const WideLeafBlock&, const WideOps<4>::V*, const WideOps<4>::V*, float, float*, float*, float*, uint32_t& nearEdge )
+{
+	nearEdge = 0;
+	return 0;
+}
 #endif
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
@@ -6780,12 +6828,19 @@ template <int W> int32_t detail::WideCPU<W>::Intersect( Ray& ray ) const
 		{
 			alignas( 32 ) float tt[8], uu[8], vv[8];
 			const bool pair = Pair<W>( *b );
-			uint32_t mask = pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv );
+			uint32_t nearEdge, mask = pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge );
 			while (mask)
 			{
 				const uint32_t i = LowestBit( mask );
 				mask &= mask - 1;
 				if (tt[i] < t) t = tt[i], bu = uu[i], bv = vv[i], bestPrim = b[i >> 2].prim[i & 3] & ~CONTINUE_BIT, hit = true;
+			}
+			while (nearEdge)
+			{
+				const uint32_t i = LowestBit( nearEdge );
+				nearEdge &= nearEdge - 1;
+				const uint32_t prim = b[i >> 2].prim[i & 3] & ~CONTINUE_BIT;
+				if (RetestLane( bvh, prim, ray, t, bu, bv )) bestPrim = prim, hit = true;
 			}
 			const LeafBlock& last = b[pair ? 1 : 0];
 			b += pair ? 2 : 1;
@@ -6809,7 +6864,13 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 		while (true)
 		{
 			const bool pair = Pair<W>( *b );
-			if (pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv )) return true;
+			uint32_t nearEdge;
+			if (pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge )) return true;
+			for (float u, v; nearEdge; nearEdge &= nearEdge - 1)
+			{
+				const uint32_t i = LowestBit( nearEdge );
+				if (RetestLane( bvh, b[i >> 2].prim[i & 3] & ~CONTINUE_BIT, ray, t, u, v )) return true;
+			}
 			const LeafBlock& last = b[pair ? 1 : 0];
 			b += pair ? 2 : 1;
 			if (!( last.prim[0] & CONTINUE_BIT )) return false;

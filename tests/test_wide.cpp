@@ -6,9 +6,11 @@
 // the callbacks, as the BVH; the CPU layouts refuse it).
 //
 // Tolerance: MBVH must agree with the BVH on every ray (same box and triangle tests; on an exact tie
-// between two triangles the prim may differ, t may not). The CPU layouts use a float triangle test,
-// which may disagree on rays that graze a shared edge or vertex: such rays are counted, printed, and
-// bounded by kMaxDiffer (1e-4 of the rays, at least 2 per set).
+// between two triangles the prim may differ, t may not). The CPU layouts use a float triangle test
+// whose t differs from the BVH's in the last bits, and which hands rays near an edge to the BVH's
+// watertight test: they must agree with the BVH on every hit, miss and occlusion too (t within the
+// set's tolerance; other prims at equal t are counted and printed).
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -22,10 +24,6 @@ namespace
 
 using tinybvh::bvhvec3;
 using tinybvh::bvhvec4;
-
-const double kMaxDiffer = 1e-4;
-
-size_t Allowed( size_t rays ) { return std::max<size_t>( 2, (size_t)( kMaxDiffer * (double)rays ) ); }
 
 struct Diff
 {
@@ -87,7 +85,7 @@ struct WideSet
 	}
 };
 
-// Checks all four against bvh8's BVH on the rays; MBVH exactly, the CPU layouts within the bound.
+// Checks all four against bvh8's BVH on the rays: MBVH exactly, the CPU layouts with t within tolT.
 void CheckSet( const WideSet& s, const std::string& label, const std::vector<tbt::ORay>& rays, const std::vector<float>& occT,
 	double tolT, bool print = true )
 {
@@ -97,8 +95,8 @@ void CheckSet( const WideSet& s, const std::string& label, const std::vector<tbt
 	EXPECT_EQ( d4.Bad(), 0u ) << label << " MBVH<4>: " << d4.Summary();
 	EXPECT_EQ( d8.Bad(), 0u ) << label << " MBVH<8>: " << d8.Summary();
 	const Diff c4 = Compare( s.b4, rays, ref, refOcc, occT, tolT ), c8 = Compare( s.b8, rays, ref, refOcc, occT, tolT );
-	EXPECT_LE( c4.Bad(), Allowed( rays.size() ) ) << label << " BVH4_CPU: " << c4.Summary();
-	EXPECT_LE( c8.Bad(), Allowed( rays.size() ) ) << label << " BVH8_CPU: " << c8.Summary();
+	EXPECT_EQ( c4.Bad(), 0u ) << label << " BVH4_CPU: " << c4.Summary();
+	EXPECT_EQ( c8.Bad(), 0u ) << label << " BVH8_CPU: " << c8.Summary();
 	if (print)
 		printf( "  %-34s BVH4_CPU differs on %zu, BVH8_CPU on %zu of %zu rays (other prim at equal t: %zu, %zu)\n", label.c_str(), c4.Bad(),
 			c8.Bad(), rays.size(), c4.primDiff, c8.primDiff );
@@ -163,8 +161,8 @@ TEST_P( WideScenes, EveryBuilderMatchesBVHAndOracle )
 		tbt::CheckReport r8, r4;
 		tbt::CheckClosest( oracle, rays, 1e30f, expected, tbt::TraceClosest( s.b8, rays ), tol, r8 );
 		tbt::CheckClosest( oracle, rays, 1e30f, expected, tbt::TraceClosest( s.b4, rays ), tol, r4 );
-		EXPECT_LE( r8.failures, Allowed( rays.size() ) ) << label << " BVH8_CPU vs oracle: " << r8.Summary();
-		EXPECT_LE( r4.failures, Allowed( rays.size() ) ) << label << " BVH4_CPU vs oracle: " << r4.Summary();
+		EXPECT_EQ( r8.failures, 0u ) << label << " BVH8_CPU vs oracle: " << r8.Summary();
+		EXPECT_EQ( r4.failures, 0u ) << label << " BVH4_CPU vs oracle: " << r4.Summary();
 	}
 }
 
@@ -192,7 +190,7 @@ TEST( Wide, LeavesOfSeveralBlocks )
 		CheckSet( s, label, rays, scene.occT, scene.tol.tolT );
 		tbt::CheckReport r8;
 		tbt::CheckClosest( scene.oracle, rays, 1e30f, scene.expected, tbt::TraceClosest( s.b8, rays ), scene.tol, r8 );
-		EXPECT_LE( r8.failures, Allowed( rays.size() ) ) << label << " BVH8_CPU vs oracle: " << r8.Summary();
+		EXPECT_EQ( r8.failures, 0u ) << label << " BVH8_CPU vs oracle: " << r8.Summary();
 	}
 }
 
@@ -430,8 +428,8 @@ static void AxisParallelRays( float scale )
 	const std::vector<float> occT( rays.size(), 10.0f * scale );
 	// Rays along a face or an edge may legitimately differ between tests (a grazing hit): compare
 	// only against the bound, and require the many clean rays to hit.
-	// Far from the origin a ray through a shared edge can miss both triangles of the float test and
-	// hit the face behind (it does so with the old slab test too): there only hits and misses count.
+	// Far from the origin the float test's t is off by more than 1e-5 (rounding of O - v0 at 1e9):
+	// there t is compared at the scale of the cube.
 	CheckSet( s, "axis-parallel", rays, occT, scale == 1.0f ? 1e-5 : 10.0 * scale, false );
 	size_t hits = 0;
 	for (const auto& h : tbt::TraceClosest( s.b8, rays )) hits += h.hit ? 1 : 0;
@@ -440,6 +438,63 @@ static void AxisParallelRays( float scale )
 
 TEST( Wide, AxisParallelRays ) { AxisParallelRays( 1.0f ); }
 TEST( Wide, AxisParallelRaysFarFromTheOrigin ) { AxisParallelRays( 1e9f ); }
+
+// ---- watertightness: rays through shared edges and vertices ---------------------------------------------
+
+// Rays aimed at every vertex and edge midpoint of a closed icosphere (radius 1), from origins at
+// distance 'dist': none may miss in any layout, and t must be the BVH's. With the float test alone
+// a ray through a shared edge could miss both triangles when its origin is far from them (the bench
+// rays of samurai_monastry had 2 such rays in 1.36M, bunny 1 in 1.39M); the edge band of
+// IntersectLanes hands those lanes to the watertight test.
+TEST( Wide, RaysThroughSharedEdgesAndVerticesNeverMiss )
+{
+	const tbt::Shape sphere = tbt::Icosphere( 4 );
+	const std::vector<float> f4 = sphere.Flat4();
+	WideSet s;
+	s.b8.Build( (const bvhvec4*)f4.data(), sphere.TriCount() );
+	ASSERT_TRUE( s.Convert() );
+	std::vector<std::array<float, 3>> targets;
+	for (uint32_t i = 0; i < sphere.VertexCount(); i++) targets.push_back( { sphere.pos[i * 3], sphere.pos[i * 3 + 1], sphere.pos[i * 3 + 2] } );
+	for (uint32_t t = 0; t < sphere.TriCount(); t++) for (int e = 0; e < 3; e++)
+	{
+		const uint32_t a = sphere.idx[t * 3 + e], b = sphere.idx[t * 3 + ( e + 1 ) % 3];
+		targets.push_back( { ( sphere.pos[a * 3] + sphere.pos[b * 3] ) * 0.5f, ( sphere.pos[a * 3 + 1] + sphere.pos[b * 3 + 1] ) * 0.5f,
+			( sphere.pos[a * 3 + 2] + sphere.pos[b * 3 + 2] ) * 0.5f } );
+	}
+	for (const float dist : { 3.0f, 300.0f, 30000.0f })
+	{
+		tbt::Rng rng( 5 );
+		std::vector<tbt::ORay> rays;
+		for (const auto& tg : targets)
+		{
+			// from outside, roughly along the outward normal (jittered), straight at the target
+			const float o[3] = { tg[0] * ( 1 + dist ) + rng.Range( -0.3f, 0.3f ) * dist, tg[1] * ( 1 + dist ) + rng.Range( -0.3f, 0.3f ) * dist,
+				tg[2] * ( 1 + dist ) + rng.Range( -0.3f, 0.3f ) * dist };
+			rays.push_back( tbt::MakeORay( o[0], o[1], o[2], tg[0] - o[0], tg[1] - o[1], tg[2] - o[2] ) );
+		}
+		const std::vector<tbt::LibHit> ref = tbt::TraceClosest( s.b8.bvh, rays );
+		const std::vector<tbt::LibHit> got4 = tbt::TraceClosest( s.b4, rays ), got8 = tbt::TraceClosest( s.b8, rays );
+		const std::vector<float> occT( rays.size(), 2 * dist + 2 );
+		const std::vector<uint8_t> occ4 = tbt::TraceOccluded( s.b4, rays, occT ), occ8 = tbt::TraceOccluded( s.b8, rays, occT );
+		size_t refMiss = 0, bad4 = 0, bad8 = 0;
+		std::string first;
+		for (size_t i = 0; i < rays.size(); i++)
+		{
+			refMiss += ref[i].hit ? 0 : 1;
+			const double tol = 1e-5 * ( dist + 1 );
+			const bool ok4 = got4[i].hit && std::fabs( (double)got4[i].t - ref[i].t ) <= tol && occ4[i];
+			const bool ok8 = got8[i].hit && std::fabs( (double)got8[i].t - ref[i].t ) <= tol && occ8[i];
+			bad4 += ok4 ? 0 : 1, bad8 += ok8 ? 0 : 1;
+			if (( !ok4 || !ok8 ) && first.empty())
+				first = "ray " + std::to_string( i ) + ": BVH t " + std::to_string( ref[i].t ) + ", BVH4_CPU " + ( got4[i].hit ? std::to_string( got4[i].t ) : "miss" ) +
+					", BVH8_CPU " + ( got8[i].hit ? std::to_string( got8[i].t ) : "miss" );
+		}
+		EXPECT_EQ( refMiss, 0u ) << "distance " << dist << ": the BVH (watertight) missed";
+		EXPECT_EQ( bad4, 0u ) << "distance " << dist << ": BVH4_CPU missed or was wrong on " << bad4 << " of " << rays.size() << "; " << first;
+		EXPECT_EQ( bad8, 0u ) << "distance " << dist << ": BVH8_CPU missed or was wrong on " << bad8 << " of " << rays.size() << "; " << first;
+		printf( "  distance %8.0f: %zu rays at vertices and edges, BVH4_CPU wrong on %zu, BVH8_CPU on %zu\n", dist, rays.size(), bad4, bad8 );
+	}
+}
 
 // ---- small scenes: empty lanes, padded blocks, single leaves -------------------------------------------
 
@@ -510,8 +565,8 @@ TEST( Wide, RefitFollowsMovedVertices )
 	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( fresh, rays );
 	const std::vector<float> occT( rays.size(), 4.0f );
 	const std::vector<uint8_t> refOcc = tbt::TraceOccluded( fresh, rays, occT );
-	EXPECT_LE( Compare( b8, rays, ref, refOcc, occT, 1e-5 ).Bad(), Allowed( rays.size() ) );
-	EXPECT_LE( Compare( b4, rays, ref, refOcc, occT, 1e-5 ).Bad(), Allowed( rays.size() ) );
+	EXPECT_EQ( Compare( b8, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	EXPECT_EQ( Compare( b4, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
 	EXPECT_EQ( Compare( b8.mbvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
 	EXPECT_EQ( Compare( b8.bvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
 	// a tree with clipped leaves (BuildHQ) refuses, and stays as it was
@@ -538,7 +593,7 @@ TEST( Wide, OptimizeKeepsHitsAndDoesNotRaiseSAH )
 	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, 5000, 55 );
 	const std::vector<float> occT( rays.size(), (float)bounds.extent * 0.3f );
 	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( b8.bvh, rays );
-	EXPECT_LE( Compare( b8, rays, ref, tbt::TraceOccluded( b8.bvh, rays, occT ), occT, tbt::ToleranceFor( bounds ).tolT ).Bad(), Allowed( rays.size() ) );
+	EXPECT_EQ( Compare( b8, rays, ref, tbt::TraceOccluded( b8.bvh, rays, occT ), occT, tbt::ToleranceFor( bounds ).tolT ).Bad(), 0u );
 }
 
 TEST( Wide, SaveAndLoad )
