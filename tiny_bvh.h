@@ -1001,11 +1001,11 @@ namespace detail {
 /// boxes with a few W-wide instructions; children hit are visited nearest first (sorted by entry
 /// distance). Leaves are inlined into their parent as references to blocks of 4 triangles in SoA
 /// form, tested at once with a float Moeller-Trumbore test.
-/// Robustness: a ray whose float test lands within rounding distance of a triangle's edge (on
-/// either side) is decided by the watertight test of BVH / MBVH on the input vertices, so rays
-/// through shared edges and vertices never slip through (tests/test_wide.cpp: every ray agrees with
-/// the BVH on hit, miss and occlusion). This reads bvh.verts: like the BVH's, the vertices stay
-/// borrowed for traversal. Elsewhere the float t differs from the BVH's in the last bits.
+/// Robustness: a triangle that the float test misses by less than its rounding error is decided by
+/// the watertight test of BVH / MBVH on the input vertices, so rays through shared edges and
+/// vertices never slip through (tests/test_wide.cpp: every ray agrees with the BVH on hit, miss and
+/// occlusion). This reads bvh.verts: like the BVH's, the vertices stay borrowed for traversal. The
+/// float t differs from the BVH's in the last bits.
 /// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
 /// otherwise the same loop runs on plain C++ arrays (slower, same results).
 ///
