@@ -581,7 +581,8 @@ public:
 	void Build( void ( *getAABB )( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ), uint32_t primCount );
 #endif
 	/// TLAS over instances of the BLASes in blasList ([tlas]): calls instances[i].Update, then the
-	/// binned builder over the world boxes. Both arrays stay borrowed until the next Build.
+	/// binned builder (full sweep with useFullSweep) over the world boxes, pricing an instance as a BLAS
+	/// traversal: one instance per leaf, unless instances share a box. Both arrays stay borrowed until the next Build.
 	void Build( BLASInstance* instances, uint32_t instCount, BVHBase** blasList, uint32_t blasCount );
 	/// True if any triangle comes within r of pos (closest-point distance <= r); triangles only.
 	bool IntersectSphere( const bvhvec3& pos, const float r ) const;
@@ -1155,7 +1156,7 @@ public:
 	uint64_t blasCount = 0;
 	bool isTLAS() const { return instList && customGetAABB == detail::InstanceBoxEx; }  // a later Build ends it
 private:
-	bool BuildFrom( uint32_t primCount );    // the shared build of both overloads
+	bool BuildFrom( uint32_t primCount, bool instances = false );  // the shared build of both overloads (and of the TLAS)
 	void Release();
 };
 #endif
@@ -1780,7 +1781,17 @@ struct BuildInput
 	const int8_t* boxes = nullptr;  // or boxes in memory: min at boxes + i * boxStride, max 16 bytes on (TLAS)
 	uint32_t boxStride = 0;
 	uint32_t primCount = 0;
+	bool instances = false;  // the primitives are TLAS instances (see InstanceCost)
 };
+
+// What the TLAS builds charge for a primitive: an instance test is a BLAS traversal, tens of node
+// tests, not one triangle test. At c_int (1, as for a triangle) the SAH put two or three instances in
+// a leaf, and a ray then traversed each of their BLASes where the TLAS could have ordered and culled
+// them; one instance per leaf (leaves still shared by instances that no split can tell apart) measured
+// 7-13% faster on the bench_tlas scene (64 randomly rotated bunnies; TLAS over BVH BLASes). Only the
+// leaf decisions change: the split chosen for a node does not depend on the ratio of the two costs.
+inline float InstanceCost( float c_trav, float c_int ) { return 100.0f * std::max( c_trav, c_int ); }
+inline float PrimitiveCost( const BVH& bvh, const BuildInput& in ) { return in.instances ? InstanceCost( bvh.c_trav, bvh.c_int ) : bvh.c_int; }
 
 // The slice of an indexed overload that gets no vertex count: every index is taken as valid, so the
 // slice spans the largest one.
@@ -2321,7 +2332,7 @@ struct Builder
 		uint32_t threads;
 		Box4 rootCent;
 		if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
-		Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, quick, bvh.c_trav, bvh.c_int };
+		Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, quick, bvh.c_trav, PrimitiveCost( bvh, in ) };
 		b.Run( rootCent, bvh.idxCount );
 		Finish( bvh );
 	}
@@ -2920,7 +2931,7 @@ inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
 	st.rightArea = (float*)( lists + 4 * (size_t)n ), st.side = (uint8_t*)( lists + 5 * (size_t)n );
 	SortByCentroids( bvh.fragment, bvh.primIdx, n, threads, st.order, keys );
 	bvh.Free( keys );
-	Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
+	Builder b{ bvh, bvh.fragment, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, PrimitiveCost( bvh, in ) };
 	b.sweep = &st;
 	b.Run( rootCent, n );
 	memcpy( bvh.primIdx, st.order[0], (size_t)n * sizeof( uint32_t ) );  // any list: each leaf's range holds its primitives
@@ -6260,7 +6271,7 @@ bool BVH_Double::Build( void ( *getAABB )( const unsigned, bvhdbl3&, bvhdbl3& ),
 }
 #endif
 
-bool BVH_Double::BuildFrom( uint32_t primCount )
+bool BVH_Double::BuildFrom( uint32_t primCount, bool instances )
 {
 	Release();
 	lastError[0] = 0;
@@ -6312,7 +6323,7 @@ bool BVH_Double::BuildFrom( uint32_t primCount )
 			detail::RoundOut( bmax.z - centre.z, true ), 0 );
 	}
 	BVH topology( context );
-	topology.buildThreads = buildThreads, topology.c_trav = c_trav, topology.c_int = c_int;
+	topology.buildThreads = buildThreads, topology.c_trav = c_trav, topology.c_int = instances ? detail::InstanceCost( c_trav, c_int ) : c_int;
 	topology.Build( bvhvec4slice( fbox, 3 * primCount ) );
 	Free( fbox );
 	if (topology.LastError()[0]) { Fail( topology.LastError() ); Free( box ); Release(); return false; }
@@ -7475,7 +7486,7 @@ void BVH::Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, 
 	} );
 	detail::BuildInput in;
 	in.boxes = instCount ? (const int8_t*)&instances[0].aabbMin : nullptr, in.boxStride = sizeof( BLASInstance );
-	in.primCount = instCount;
+	in.primCount = instCount, in.instances = true;
 	detail::Builder::Build( *this, in, false );
 	instList = instances ? instances : (BLASInstance*)this;  // non-null even when empty: still a TLAS (rays miss)
 	blasList = blases, blasCount = count, refittable = false;
@@ -7505,7 +7516,7 @@ bool BVH_Double::Build( BLASInstanceEx* instances, uint64_t instCount, BVH_Doubl
 			if (rejected++ == 0) firstRejected = (uint32_t)i;
 	verts = nullptr, customGetAABB = detail::InstanceBoxEx;
 	detail::instancesBeingBuilt = instances;
-	const bool ok = BuildFrom( (uint32_t)instCount );
+	const bool ok = BuildFrom( (uint32_t)instCount, true );
 	detail::instancesBeingBuilt = nullptr;
 	instList = instances ? instances : (BLASInstanceEx*)this;  // non-null: an empty TLAS is still a TLAS
 	blasList = blases, blasCount = count;

@@ -468,7 +468,8 @@ TEST( GPUTLAS, CPUReferenceMatchesCPUTLAS )
 }
 
 // 2000 instances of two small meshes (parts of teapot and bunny_lowres): a deeper TLAS, leaves of
-// several instances, rays through many overlapping instance boxes.
+// several instances (the TLAS builder makes one per instance; CombineLeafs then merges them where the
+// SAH at c_int 1 gains), rays through many overlapping instance boxes.
 TEST( GPUTLAS, ManyInstances )
 {
 	TBT_LOAD_SCENE( teapot, "teapot" );
@@ -476,6 +477,8 @@ TEST( GPUTLAS, ManyInstances )
 	const std::vector<bvhvec4> a( teapot.tris.begin(), teapot.tris.begin() + 3 * 200 ), b( bunny.tris.begin(), bunny.tris.begin() + 3 * 150 );
 	tbt::GPUTLASScene s;
 	ASSERT_TRUE( s.Make( a, b, 2000, 77 ) );
+	ASSERT_TRUE( s.cpu.CombineLeafs() ) << s.cpu.LastError();
+	ASSERT_TRUE( s.gpu.ConvertFrom( s.cpu ) ) << s.gpu.LastError();
 	uint32_t multi = 0;
 	for (uint32_t i = 0; i < s.cpu.usedNodes; i++) multi += s.cpu.bvhNode[i].triCount > 1;
 	EXPECT_GT( multi, 0u ) << "expected TLAS leaves of more than one instance";

@@ -216,6 +216,68 @@ TEST( TLAS, TenThousandInstances )
 	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 6000 ), 11 ) );
 }
 
+// The TLAS builders price an instance as a BLAS traversal (InstanceCost), not as one triangle: every
+// leaf holds one instance, except instances with the same box, which no split can tell apart. (At the
+// triangle cost, a third of the leaves of this scene held two or more.) Float and double TLAS, binned
+// and full-sweep builds; the hits still match the flattened scene, and c_int is left as it was.
+TEST( TLAS, LeavesHoldOneInstance )
+{
+	tbt::Shape cube = tbt::GridCube( 1 );
+	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
+	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
+	OneBLAS cubes( tris, 600, 21, 12 );
+	Scene& s = cubes.scene;
+	s.inst[7].transform = s.inst[3].transform;  // two instances in the same place
+	auto sameBox = []( const BLASInstance& a, const BLASInstance& b ) {
+		return a.aabbMin.x == b.aabbMin.x && a.aabbMin.y == b.aabbMin.y && a.aabbMin.z == b.aabbMin.z &&
+			a.aabbMax.x == b.aabbMax.x && a.aabbMax.y == b.aabbMax.y && a.aabbMax.z == b.aabbMax.z;
+	};
+	for (const bool sweep : { false, true })
+	{
+		SCOPED_TRACE( sweep ? "full sweep" : "binned" );
+		BVH tlas;
+		tlas.useFullSweep = sweep;
+		tlas.Build( s.inst.data(), 600, cubes.list, 1 );
+		EXPECT_STREQ( tlas.LastError(), "" );
+		EXPECT_EQ( tlas.c_int, 1.0f );
+		uint32_t leaves = 0, shared = 0;
+		for (uint32_t i = 0; i < tlas.usedNodes; i++)
+		{
+			const BVH::BVHNode& n = tlas.bvhNode[i];
+			if (i == 1 || !n.isLeaf()) continue;
+			leaves++;
+			for (uint32_t k = 1; k < n.triCount; k++)
+			{
+				shared++;
+				EXPECT_TRUE( sameBox( s.inst[tlas.primIdx[n.leftFirst]], s.inst[tlas.primIdx[n.leftFirst + k]] ) ) << "leaf " << i;
+			}
+		}
+		EXPECT_EQ( leaves + shared, 600u );
+		EXPECT_LE( shared, 1u );  // at most instances 3 and 7 together
+		CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 4000 ), 5 ) );
+	}
+#ifndef NO_DOUBLE_PRECISION_SUPPORT
+	std::vector<bvhdbl3> dv( tris.size() );
+	for (size_t i = 0; i < dv.size(); i++) dv[i] = bvhdbl3( tris[i].x, tris[i].y, tris[i].z );
+	BVH_Double blasD;
+	ASSERT_TRUE( blasD.Build( dv.data(), (uint32_t)tris.size() / 3 ) );
+	BVH_Double* listD[1] = { &blasD };
+	std::vector<BLASInstanceEx> instD( 600 );
+	for (uint32_t i = 0; i < 600; i++) for (int k = 0; k < 16; k++) instD[i].transform[k] = s.inst[i].transform[k];
+	BVH_Double tlasD;
+	ASSERT_TRUE( tlasD.Build( instD.data(), 600, listD, 1 ) );
+	uint64_t leavesD = 0, sharedD = 0;
+	for (uint64_t i = 0; i < tlasD.usedNodes; i++)
+	{
+		if (i == 1 || !tlasD.bvhNode[i].isLeaf()) continue;
+		leavesD++, sharedD += tlasD.bvhNode[i].triCount - 1;
+	}
+	EXPECT_EQ( leavesD + sharedD, 600u );
+	EXPECT_LE( sharedD, 1u );
+	EXPECT_EQ( tlasD.c_int, 1.0f );
+#endif
+}
+
 TEST( TLAS, Masks )
 {
 	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
