@@ -227,7 +227,9 @@ TEST( TLAS, LeavesHoldOneInstance )
 	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
 	OneBLAS cubes( tris, 600, 21, 12 );
 	Scene& s = cubes.scene;
-	s.inst[7].transform = s.inst[3].transform;  // two instances in the same place
+	s.inst[7].transform = s.inst[3].transform;  // two instances in the same place (coincident surfaces)
+	s.flat.clear();
+	for (const BLASInstance& in : s.inst) AppendTransformed( tris, in.transform, s.flat );
 	auto sameBox = []( const BLASInstance& a, const BLASInstance& b ) {
 		return a.aabbMin.x == b.aabbMin.x && a.aabbMin.y == b.aabbMin.y && a.aabbMin.z == b.aabbMin.z &&
 			a.aabbMax.x == b.aabbMax.x && a.aabbMax.y == b.aabbMax.y && a.aabbMax.z == b.aabbMax.z;
