@@ -518,7 +518,7 @@ public:
 	bvhvec3 aabbMin = bvhvec3( 1e30f, 1e30f, 1e30f ), aabbMax = bvhvec3( -1e30f, -1e30f, -1e30f );  // root bounds
 	uint32_t triCount = 0;                   // primitives given to Build
 	uint32_t idxCount = 0;                   // primitive references in the tree (see odd input)
-	uint32_t buildThreads = 0;               // threads a build may use; 0: all hardware threads
+	uint32_t buildThreads = 0;               // threads a build may use; 0: all hardware threads (one below 20000 triangles / 1000 TLAS instances)
 	BVHLayout layout = LAYOUT_UNDEFINED;
 	BVHContext context;
 protected:
@@ -1579,7 +1579,7 @@ namespace detail {
 
 inline uint32_t BuildThreads( uint32_t requested, uint32_t work )
 {
-	if (work < 20000) return 1;  // below this, starting threads costs more than it saves
+	if (work < 20000) return 1;  // below this (20000 triangles, 1000 instances: BuildWork), starting threads costs more than it saves
 	uint32_t n = requested ? requested : std::thread::hardware_concurrency();
 	return n < 1 ? 1 : ( n > 64 ? 64 : n );
 }
@@ -1606,6 +1606,7 @@ class Team
 public:
 	explicit Team( uint32_t threads ) : size( threads > 64 ? 64 : threads )
 	{
+		if (size > 1 && Current() && Current()->size == size) size = 1;  // this thread's team serves
 		if (size <= 1) return;
 		for (uint32_t i = 1; i < size; i++) started[i] = StartThread( pool[i], [this, i]() { Worker( this, i ); } );
 		outer = Current(), Current() = this;
@@ -1791,6 +1792,9 @@ struct BuildInput
 // 7-13% faster on the bench_tlas scene (64 randomly rotated bunnies; TLAS over BVH BLASes). Only the
 // leaf decisions change: the split chosen for a node does not depend on the ratio of the two costs.
 inline float InstanceCost( float c_trav, float c_int ) { return 100.0f * std::max( c_trav, c_int ); }
+// Build work of the input in triangle-build units (BuildThreads): an instance node costs ~20 times
+// a triangle's share, the TLAS builds having one instance per leaf.
+inline uint32_t BuildWork( const BuildInput& in ) { return in.instances ? ( in.primCount > 0x7fffffffu / 20 ? 0x7fffffffu : in.primCount * 20 ) : in.primCount; }
 inline float PrimitiveCost( const BVH& bvh, const BuildInput& in ) { return in.instances ? InstanceCost( bvh.c_trav, bvh.c_int ) : bvh.c_int; }
 
 // The slice of an indexed overload that gets no vertex count: every index is taken as valid, so the
@@ -2010,6 +2014,57 @@ struct Builder
 		return best;
 	}
 
+	// A small node (most nodes of a tree are): the sweep of SplitBinned over the few occupied bins only,
+	// without filling BINS x 3 boxes. The same split bit for bit: a union of boxes is exact in any
+	// order, each candidate cost is the same expression of the same values, and visiting the candidates
+	// in SweepBins' order (bins descending; ties keep the first) picks the same bin.
+	enum { SMALL_NODE = 4 };
+	template <uint32_t BINS> Split SplitSmall( const Task& t, const BVH::BVHNode& node ) const
+	{
+		Split best;
+		best.bins = BINS;
+		const bvhvec3 ext = node.aabbMax - node.aabbMin;
+		const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
+		if (!( maxExt > 0 )) return best;
+		float smin[3], scale[3];
+		AxisScales( t.cent, BINS, smin, scale );
+		const f4 inv = f4_set( 1.0f / maxExt ), vmin = f4_load4( smin[0], smin[1], smin[2], 0 ), vscale = f4_load4( scale[0], scale[1], scale[2], 0 );
+		const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+		float bestCost = cint * (float)t.count * area;
+		const uint32_t n = t.count;
+		f4 lo[SMALL_NODE], hi[SMALL_NODE];
+		float pos[SMALL_NODE][4];
+		for (uint32_t i = 0; i < n; i++)
+		{
+			const float* f = &frag[idx[t.first + i]].bmin.x;
+			lo[i] = f4_load3( f ), hi[i] = f4_load3( f + 4 );
+			f4_store( pos[i], f4_mul( f4_sub( f4_add( lo[i], hi[i] ), vmin ), vscale ) );  // as BinRange
+		}
+		for (int a = 0; a < 3; a++) if (scale[a] > 0)
+		{
+			uint32_t bin[SMALL_NODE], order[SMALL_NODE];
+			for (uint32_t i = 0; i < n; i++)  // insertion sort by bin
+			{
+				const uint32_t b = std::min( (uint32_t)pos[i][a], BINS - 1 );
+				uint32_t j = i;
+				for (; j > 0 && bin[j - 1] > b; j--) bin[j] = bin[j - 1], order[j] = order[j - 1];
+				bin[j] = b, order[j] = i;
+			}
+			float leftArea[SMALL_NODE];
+			Box4 acc;
+			for (uint32_t k = 0; k + 1 < n; k++) acc.Grow( lo[order[k]], hi[order[k]] ), leftArea[k] = acc.RelativeHalfArea( inv );
+			acc = Box4();
+			for (uint32_t k = n - 1; k > 0; k--)  // candidate: the first k sorted go left
+			{
+				acc.Grow( lo[order[k]], hi[order[k]] );
+				if (bin[k - 1] == bin[k]) continue;  // inside a bin
+				const float cost = ctrav * area + cint * ( leftArea[k - 1] * (float)k + acc.RelativeHalfArea( inv ) * (float)( n - k ) );
+				if (cost < bestCost) bestCost = cost, best.axis = a, best.bin = bin[k], best.smin = smin[a], best.scale = scale[a];
+			}
+		}
+		return best;
+	}
+
 	// BuildQuick: split the longest centroid axis in the middle; leaves of at most two primitives.
 	Split SplitMidpoint( const Task& t ) const
 	{
@@ -2082,7 +2137,7 @@ struct Builder
 		if (t.count < 2) return Leaf( t );
 		const bool top = t.count > TINYBVH_TOP_BINS_ABOVE;
 		Split s = quick ? SplitMidpoint( t ) : avx ? ( top ? SplitAVX<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitAVX<BVHBINS>( t, node, mayFork ) )
-			: top ? SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitBinned<BVHBINS>( t, node, mayFork );
+			: top ? SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork ) : t.count <= SMALL_NODE ? SplitSmall<BVHBINS>( t, node ) : SplitBinned<BVHBINS>( t, node, mayFork );
 		if (s.axis < 0) return Leaf( t );
 		if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
 			s.axis = LongestAxis( t.cent ), s.median = true;
@@ -2147,7 +2202,7 @@ struct Builder
 			enum { MAX_TASKS = 1024 };
 			Task tasks[MAX_TASKS];
 			uint32_t taskCount = 0, busy = 0;
-			const uint32_t bigNode = std::max( n / ( threads * 32 ), 2048u );
+			const uint32_t bigNode = std::min( std::max( n / ( threads * 32 ), 2048u ), n / ( threads * 2 ) );  // small (TLAS) builds: a few nodes per thread
 			auto takeBiggest = [&]() {
 				uint32_t best = 0;
 				for (uint32_t i = 1; i < taskCount; i++) if (tasks[i].count > tasks[best].count) best = i;
@@ -2297,7 +2352,7 @@ struct Builder
 		}
 		if (!bvh.Reserve( capacity )) return false;
 		bvh.triCount = in.primCount;
-		threads = BuildThreads( bvh.buildThreads, in.primCount );
+		threads = BuildThreads( bvh.buildThreads, BuildWork( in ) );
 		prepare( threads, rootCent );
 		BVH::BVHNode& root = bvh.bvhNode[0];
 		root.aabbMin = bvh.aabbMin, root.aabbMax = bvh.aabbMax, root.leftFirst = 0, root.triCount = 0;
@@ -2328,7 +2383,7 @@ struct Builder
 	static void Build( BVH& bvh, const BuildInput& in, bool quick )
 	{
 		if (bvh.useFullSweep && !quick) { BuildSweep( bvh, in ); return; }
-		const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
+		const Team team( BuildThreads( bvh.buildThreads, BuildWork( in ) ) );  // Start's thread count
 		uint32_t threads;
 		Box4 rootCent;
 		if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
@@ -2743,7 +2798,7 @@ inline bool Builder::AlignedVertices( BVH& bvh, const bvhvec4slice& v, const cha
 inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 {
 	if (!AlignedVertices( bvh, in.verts, "BVH::BuildAVX" )) return;
-	const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
+	const Team team( BuildThreads( bvh.buildThreads, BuildWork( in ) ) );  // Start's thread count
 	uint32_t threads;
 	Box4 rootCent;
 	BVH::Fragment* rec = nullptr;
@@ -2918,7 +2973,7 @@ inline bool Builder::SweepSplitNode( const Task& t, Task& left, Task& right ) co
 
 inline void Builder::BuildSweep( BVH& bvh, const BuildInput& in )
 {
-	const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
+	const Team team( BuildThreads( bvh.buildThreads, BuildWork( in ) ) );  // Start's thread count
 	uint32_t threads;
 	Box4 rootCent;
 	if (!Start( bvh, in, in.primCount, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } )) return;
@@ -3284,7 +3339,7 @@ inline void Builder::BuildSpatial( BVH& bvh, const BuildInput& in )
 	const float slackFraction = bvh.hqSlack >= 0 ? std::min( bvh.hqSlack, 4.0f ) : 0.0f;  // NaN: 0
 	const uint64_t extra64 = (uint64_t)( (double)in.primCount * slackFraction );
 	const uint32_t extra = (uint32_t)std::min<uint64_t>( extra64, in.primCount > 0x7fffffffu ? 0 : 0x7fffffffu - in.primCount );
-	const Team team( BuildThreads( bvh.buildThreads, in.primCount ) );  // Start's thread count
+	const Team team( BuildThreads( bvh.buildThreads, BuildWork( in ) ) );  // Start's thread count
 	uint32_t threads;
 	Box4 rootCent;
 	if (!Start( bvh, in, in.primCount + extra, threads, rootCent, [&]( uint32_t th, Box4& rc ) { Prepare( bvh, in, th, rc ); } ))
@@ -7472,7 +7527,11 @@ void BVH::Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, 
 	const bool tooMany = INST_IDX_BITS < 32 && (uint64_t)instCount > ( 1ull << INST_IDX_BITS );
 	if (( !instances && instCount ) || ( !blases && count ) || tooMany) instCount = 0;
 	std::atomic<uint32_t> rejected{ 0 }, firstRejected{ ~0u };
-	const uint32_t threads = detail::BuildThreads( buildThreads, instCount * 4 );  // Update: ~4 primitives' work
+	detail::BuildInput in;
+	in.boxes = instCount ? (const int8_t*)&instances[0].aabbMin : nullptr, in.boxStride = sizeof( BLASInstance );
+	in.primCount = instCount, in.instances = true;
+	const uint32_t threads = detail::BuildThreads( buildThreads, detail::BuildWork( in ) );
+	const detail::Team team( threads );  // Update and the build share its threads
 	detail::Fork( threads, [&]( uint32_t ti ) {
 		const uint32_t a = (uint32_t)( (uint64_t)instCount * ti / threads ), e = (uint32_t)( (uint64_t)instCount * ( ti + 1 ) / threads );
 		for (uint32_t i = a; i < e; i++)
@@ -7484,9 +7543,6 @@ void BVH::Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, 
 			while (i < f && !firstRejected.compare_exchange_weak( f, i )) {}
 		}
 	} );
-	detail::BuildInput in;
-	in.boxes = instCount ? (const int8_t*)&instances[0].aabbMin : nullptr, in.boxStride = sizeof( BLASInstance );
-	in.primCount = instCount, in.instances = true;
 	detail::Builder::Build( *this, in, false );
 	instList = instances ? instances : (BLASInstance*)this;  // non-null even when empty: still a TLAS (rays miss)
 	blasList = blases, blasCount = count, refittable = false;

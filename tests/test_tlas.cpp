@@ -216,6 +216,40 @@ TEST( TLAS, TenThousandInstances )
 	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 6000 ), 11 ) );
 }
 
+// From 1000 instances on, the TLAS build runs on several threads (BuildWork weighs an instance as 20
+// triangles); like the triangle builds it gives the same tree for every thread count, also when one
+// object is rebuilt with changing counts.
+TEST( TLAS, SameTreeForEveryThreadCount )
+{
+	tbt::Shape cube = tbt::GridCube( 1 );
+	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
+	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
+	OneBLAS cubes( tris, 3000, 21, 40 );
+	std::vector<BLASInstance>& inst = cubes.scene.inst;
+	BVH reference;
+	reference.buildThreads = 1;
+	reference.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
+	ASSERT_STREQ( reference.LastError(), "" );
+	ASSERT_TRUE( tbt::ValidBVH( reference, nullptr, false ) );
+	auto same = [&]( const BVH& b ) {
+		if (b.usedNodes != reference.usedNodes || b.idxCount != reference.idxCount) return false;
+		if (memcmp( &b.bvhNode[0], &reference.bvhNode[0], sizeof( BVH::BVHNode ) ) != 0) return false;  // node 1 is unused
+		if (memcmp( &b.bvhNode[2], &reference.bvhNode[2], ( b.usedNodes - 2 ) * sizeof( BVH::BVHNode ) ) != 0) return false;
+		return memcmp( b.primIdx, reference.primIdx, b.idxCount * sizeof( uint32_t ) ) == 0;
+	};
+	BVH again;
+	for (uint32_t threads : { 2u, 3u, 8u, 0u, 1u, 2u })
+	{
+		BVH fresh;
+		fresh.buildThreads = again.buildThreads = threads;
+		fresh.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
+		again.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
+		EXPECT_TRUE( same( fresh ) ) << "buildThreads " << threads << " vs 1";
+		EXPECT_TRUE( same( again ) ) << "rebuild with buildThreads " << threads;
+	}
+	CompareWithFlattened( again, cubes.scene, WorldRays( cubes.scene.flat, RayCount( 4000 ), 23 ) );
+}
+
 // The TLAS builders price an instance as a BLAS traversal (InstanceCost), not as one triangle: every
 // leaf holds one instance, except instances with the same box, which no split can tell apart. (At the
 // triangle cost, a third of the leaves of this scene held two or more.) Float and double TLAS, binned
