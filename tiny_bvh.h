@@ -1746,7 +1746,7 @@ struct Box4
 	void Grow( f4 lo, f4 hi ) { bmin = f4_min( bmin, lo ), bmax = f4_max( bmax, hi ); }
 	void Grow( const Box4& b ) { Grow( b.bmin, b.bmax ); }
 	bvhvec3 Min() const { float t[4]; f4_store( t, bmin ); return bvhvec3( t[0], t[1], t[2] ); }
-	float RelativeHalfArea( f4 inv ) const  // half area of the box scaled by inv (see SplitBinned)
+	float RelativeHalfArea( f4 inv ) const  // half area of the box scaled by inv (see SweepScale)
 	{
 		float e[4];
 		f4_store( e, f4_mul( f4_sub( bmax, bmin ), inv ) );
@@ -1882,6 +1882,28 @@ inline uint32_t BinOf( float s, float smin, float scale, uint32_t bins )
 	return b < bins - 1 ? b : bins - 1;
 }
 
+// BinOf on all three axes at once: bin coordinates of a box's centroid sum, the same arithmetic in
+// the same order, so binning and Partition agree.
+struct BinScale
+{
+	f4 vmin, vscale;
+	BinScale( const float smin[3], const float scale[3] )
+		: vmin( f4_load4( smin[0], smin[1], smin[2], 0 ) ), vscale( f4_load4( scale[0], scale[1], scale[2], 0 ) ) {}
+	void Pos( f4 lo, f4 hi, float pos[4] ) const { f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), vmin ), vscale ) ); }
+};
+
+// Every SAH sweep prices boxes by their half areas in units of the node's largest extent: no
+// overflow at 1e37, and a common scale leaves the ranking of costs unchanged, so zero-area nodes
+// need no division. False for a node without extent (all primitives at one point: a leaf).
+inline bool SweepScale( const bvhvec3& bmin, const bvhvec3& bmax, float& invExt, float& area )
+{
+	const bvhvec3 ext = bmax - bmin;
+	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
+	if (!( maxExt > 0 )) return false;
+	invExt = 1.0f / maxExt, area = RelativeHalfArea( bmin, bmax, f4_set( invExt ) );
+	return true;
+}
+
 struct SweepState;
 struct SpatialState;
 
@@ -1926,29 +1948,30 @@ struct Builder
 		{
 			for (int a = 0; a < 3; a++) for (uint32_t b = 0; b < BINS; b++) box[a][b].Grow( o.box[a][b] ), count[a][b] += o.count[a][b];
 		}
+		// An axis without extent (scale 0) bins everything to 0 and is skipped by the sweep.
+		void Add( f4 lo, f4 hi, const BinScale& s )
+		{
+			float pos[4];
+			s.Pos( lo, hi, pos );
+			for (int a = 0; a < 3; a++)
+			{
+				const uint32_t b = std::min( (uint32_t)pos[a], BINS - 1 );
+				box[a][b].Grow( lo, hi ), count[a][b]++;
+			}
+		}
 	};
 
 	template <uint32_t BINS> void BinRange( uint32_t first, uint32_t count, const float smin[3], const float scale[3], Bins<BINS>& out ) const
 	{
-		// All three axes at once; an axis without extent (scale 0) bins everything to 0 and is skipped
-		// by the sweep. Same arithmetic as BinOf, so Partition agrees.
-		const f4 vmin = f4_load4( smin[0], smin[1], smin[2], 0 ), vscale = f4_load4( scale[0], scale[1], scale[2], 0 );
+		const BinScale bs( smin, scale );
 		for (uint32_t i = first; i < first + count; i++)
 		{
 			const float* f = &frag[idx[i]].bmin.x;
-			const f4 lo = f4_load3( f ), hi = f4_load3( f + 4 );
-			float pos[4];
-			f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), vmin ), vscale ) );
-			for (int a = 0; a < 3; a++)
-			{
-				const uint32_t b = std::min( (uint32_t)pos[a], BINS - 1 );
-				out.box[a][b].Grow( lo, hi ), out.count[a][b]++;
-			}
+			out.Add( f4_load3( f ), f4_load3( f + 4 ), bs );
 		}
 	}
 
-	// Binned SAH with BINS bins per axis (a template argument, so the sweeps unroll). Costs are
-	// compared without dividing by the node's area, so zero-area nodes are fine.
+	// Binned SAH with BINS bins per axis (a template argument, so the sweeps unroll).
 	template <uint32_t BINS> Split SplitBinned( const Task& t, const BVH::BVHNode& node, bool mayFork ) const
 	{
 		float smin[3], scale[3];
@@ -1983,13 +2006,9 @@ struct Builder
 	{
 		Split best;
 		best.bins = BINS;
-		// Areas in float, of extents divided by the node's largest extent: no overflow at 1e37, and
-		// the cost ranking is unchanged by the common scale.
-		const bvhvec3 ext = node.aabbMax - node.aabbMin;
-		const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
-		if (!( maxExt > 0 )) return best;  // all primitives at one point: a leaf
-		const f4 inv = f4_set( 1.0f / maxExt );
-		const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+		float invExt, area;
+		if (!SweepScale( node.aabbMin, node.aabbMax, invExt, area )) return best;
+		const f4 inv = f4_set( invExt );
 		float bestCost = cint * (float)t.count * area;  // cost of a leaf
 		for (int a = 0; a < 3; a++) if (scale[a] > 0)
 		{
@@ -2023,14 +2042,13 @@ struct Builder
 	{
 		Split best;
 		best.bins = BINS;
-		const bvhvec3 ext = node.aabbMax - node.aabbMin;
-		const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
-		if (!( maxExt > 0 )) return best;
+		float invExt, area;
+		if (!SweepScale( node.aabbMin, node.aabbMax, invExt, area )) return best;
+		const f4 inv = f4_set( invExt );
+		float bestCost = cint * (float)t.count * area;
 		float smin[3], scale[3];
 		AxisScales( t.cent, BINS, smin, scale );
-		const f4 inv = f4_set( 1.0f / maxExt ), vmin = f4_load4( smin[0], smin[1], smin[2], 0 ), vscale = f4_load4( scale[0], scale[1], scale[2], 0 );
-		const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
-		float bestCost = cint * (float)t.count * area;
+		const BinScale bs( smin, scale );
 		const uint32_t n = t.count;
 		f4 lo[SMALL_NODE], hi[SMALL_NODE];
 		float pos[SMALL_NODE][4];
@@ -2038,7 +2056,7 @@ struct Builder
 		{
 			const float* f = &frag[idx[t.first + i]].bmin.x;
 			lo[i] = f4_load3( f ), hi[i] = f4_load3( f + 4 );
-			f4_store( pos[i], f4_mul( f4_sub( f4_add( lo[i], hi[i] ), vmin ), vscale ) );  // as BinRange
+			bs.Pos( lo[i], hi[i], pos[i] );
 		}
 		for (int a = 0; a < 3; a++) if (scale[a] > 0)
 		{
@@ -2543,11 +2561,9 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 	// count is the node's minus the left). The same costs as SweepBins up to rounding.
 	Split s;
 	s.bins = BINS;
-	const bvhvec3 ext = node.aabbMax - node.aabbMin;
-	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
-	if (!( maxExt > 0 )) return s;  // all primitives at one point: a leaf
-	const __m256 inv8 = _mm256_set1_ps( 1.0f / maxExt );
-	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, f4_set( 1.0f / maxExt ) );
+	float invExt, area;
+	if (!SweepScale( node.aabbMin, node.aabbMax, invExt, area )) return s;
+	const __m256 inv8 = _mm256_set1_ps( invExt );
 	const float leafCost = cint * (float)t.count * area;
 	enum { PADDED = ( BINS + 7 ) & ~7u };
 	// Lane j of group g evaluates the split before bin b = g + j + 1: left L[b - 1] (bins up to b - 1),
@@ -2606,18 +2622,8 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 	Bins<BINS> bins;
 	BinNode( t, mayFork, bins, [&]( uint32_t first, uint32_t count, Bins<BINS>& out ) {
 		const BVH::Fragment* rec = records + first;
-		const f4 vmin = f4_load4( smin[0], smin[1], smin[2], 0 ), vscale = f4_load4( scale[0], scale[1], scale[2], 0 );
-		for (uint32_t i = 0; i < count; i++)
-		{
-			const f4 lo = f4_load3( &rec[i].bmin.x ), hi = f4_load3( &rec[i].bmax.x );
-			float pos[4];
-			f4_store( pos, f4_mul( f4_sub( f4_add( lo, hi ), vmin ), vscale ) );
-			for (int a = 0; a < 3; a++)
-			{
-				const uint32_t b = std::min( (uint32_t)pos[a], BINS - 1 );
-				out.box[a][b].Grow( lo, hi ), out.count[a][b]++;
-			}
-		}
+		const BinScale bs( smin, scale );
+		for (uint32_t i = 0; i < count; i++) out.Add( f4_load3( &rec[i].bmin.x ), f4_load3( &rec[i].bmax.x ), bs );
 	} );
 	return SweepBins( t, node, bins, smin, scale );
 #endif
@@ -2947,11 +2953,9 @@ inline bool Builder::SweepSplitNode( const Task& t, Task& left, Task& right ) co
 	node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
 	if (t.count < 2) return false;
 	const SweepState& st = *sweep;
-	const bvhvec3 ext = node.aabbMax - node.aabbMin;
-	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
-	if (!( maxExt > 0 )) return false;
-	const f4 inv = f4_set( 1.0f / maxExt );  // relative areas, as in SplitBinned
-	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+	float invExt, area;
+	if (!SweepScale( node.aabbMin, node.aabbMax, invExt, area )) return false;
+	const f4 inv = f4_set( invExt );
 	float bestCost = cint * (float)t.count * area;
 	int bestAxis = -1;
 	uint32_t bestPos = 0;
@@ -3154,11 +3158,9 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 	const SpatialState& st = *spatial;
 	BVH::Fragment* ref = st.ref;
 	const uint32_t count = t.count, slack = t.limit - t.first - count;
-	const bvhvec3 ext = node.aabbMax - node.aabbMin;
-	const float maxExt = std::max( std::max( ext.x, ext.y ), ext.z );
-	if (!( maxExt > 0 )) return false;
-	const f4 inv = f4_set( 1.0f / maxExt );  // relative areas, as in SplitBinned
-	const float area = RelativeHalfArea( node.aabbMin, node.aabbMax, inv );
+	float invExt, area;
+	if (!SweepScale( node.aabbMin, node.aabbMax, invExt, area )) return false;
+	const f4 inv = f4_set( invExt );
 	uint32_t* const ord[3] = { st.order[0] + t.first, st.order[1] + t.first, st.order[2] + t.first };
 	// object split: the exact sweep over the sorted lists ([build.sweep])
 	float bestCost = cint * (float)count * area;  // a leaf
@@ -3179,7 +3181,7 @@ inline bool Builder::SpatialSplitNode( const Task& t, Task& left, Task& right, b
 		trySpatial = HalfArea( overlap.Min(), overlap.Max() ) > st.minOverlap;
 	}
 	const uint32_t nb = st.bins + ( st.halfBins && ( t.depth & 1 ) ? 1 : 0 );
-	const bvhvec3 nmin = node.aabbMin;
+	const bvhvec3 nmin = node.aabbMin, ext = node.aabbMax - node.aabbMin;
 	float spScale[3] = { 0, 0, 0 };
 	auto spatialBin = [&]( int a, float x ) {
 		const float p = ( x - nmin[a] ) * spScale[a];

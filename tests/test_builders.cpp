@@ -66,23 +66,6 @@ void BuildIndexedWith( BVH& bvh, Builder b, const bvhvec4* v, const uint32_t* id
 	return ::testing::AssertionSuccess();
 }
 
-bool SameNodes( const BVH& a, const BVH& b, std::string* why )
-{
-	if (a.usedNodes != b.usedNodes || a.idxCount != b.idxCount)
-	{
-		*why = "usedNodes " + std::to_string( a.usedNodes ) + " vs " + std::to_string( b.usedNodes ) + ", idxCount " +
-			std::to_string( a.idxCount ) + " vs " + std::to_string( b.idxCount );
-		return false;
-	}
-	for (uint32_t i = 0; i < a.usedNodes; i++) if (i != 1 && memcmp( &a.bvhNode[i], &b.bvhNode[i], sizeof( BVH::BVHNode ) ) != 0)
-	{
-		*why = "node " + std::to_string( i ) + " differs";
-		return false;
-	}
-	if (memcmp( a.primIdx, b.primIdx, a.idxCount * sizeof( uint32_t ) ) != 0) { *why = "primIdx differs"; return false; }
-	return true;
-}
-
 // ---- every builder on every scene against brute force ------------------------------------------------
 
 class BuilderScenes : public ::testing::TestWithParam<std::string>
@@ -149,8 +132,7 @@ TEST( Builders, SameTreeForEveryThreadCount )
 			BVH many;
 			many.buildThreads = threads;
 			BuildWith( many, b, mesh.tris.data(), mesh.triCount );
-			std::string why;
-			EXPECT_TRUE( SameNodes( one, many, &why ) ) << kBuilderName[b] << " with " << threads << " threads: " << why;
+			EXPECT_TRUE( tbt::SameTree( one, many ) ) << kBuilderName[b] << " with " << threads << " threads";
 		}
 	}
 }
@@ -167,22 +149,21 @@ TEST( Builders, IndexedOverloadsGiveTheFlatTree )
 			BuildWith( flat, b, mesh.tris.data(), mesh.triCount );
 			BuildIndexedWith( indexed, b, mesh.positions.data(), mesh.indices.data(), mesh.triCount );
 			ASSERT_TRUE( Valid( indexed ) ) << name << " " << kBuilderName[b];
-			std::string why;
-			EXPECT_TRUE( SameNodes( flat, indexed, &why ) ) << name << " " << kBuilderName[b] << ": " << why;
+			EXPECT_TRUE( tbt::SameTree( flat, indexed ) ) << name << " " << kBuilderName[b];
 			// the slice overloads: indexed with an explicit vertex count, and flat
 			Configure( sliced, b );
 			const bvhvec4slice pos( mesh.positions.data(), (uint32_t)mesh.positions.size() );
 			if (b == BUILD_AVX) sliced.BuildAVX( pos, mesh.indices.data(), mesh.triCount );
 			else if (b == BUILD_HQ) sliced.BuildHQ( pos, mesh.indices.data(), mesh.triCount );
 			else sliced.Build( pos, mesh.indices.data(), mesh.triCount );
-			EXPECT_TRUE( SameNodes( flat, sliced, &why ) ) << name << " " << kBuilderName[b] << " (slice, indices): " << why;
+			EXPECT_TRUE( tbt::SameTree( flat, sliced ) ) << name << " " << kBuilderName[b] << " (slice, indices)";
 			BVH flatSlice;
 			Configure( flatSlice, b );
 			const bvhvec4slice tris( mesh.tris.data(), mesh.triCount * 3 );
 			if (b == BUILD_AVX) flatSlice.BuildAVX( tris );
 			else if (b == BUILD_HQ) flatSlice.BuildHQ( tris );
 			else flatSlice.Build( tris );
-			EXPECT_TRUE( SameNodes( flat, flatSlice, &why ) ) << name << " " << kBuilderName[b] << " (slice): " << why;
+			EXPECT_TRUE( tbt::SameTree( flat, flatSlice ) ) << name << " " << kBuilderName[b] << " (slice)";
 			// the indexed tree against brute force over the flattened triangles
 			const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), mesh.triCount );
 			const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, tbt::TestRayCount( 5000 ), 17 );
@@ -269,8 +250,7 @@ TEST( Builders, FullSweepIsTheExactGreedySAH )
 	BVH q2;
 	q2.useFullSweep = true;
 	q2.BuildQuick( v, soup.TriCount() );
-	std::string why;
-	EXPECT_TRUE( SameNodes( quick, q2, &why ) ) << why;
+	EXPECT_TRUE( tbt::SameTree( quick, q2 ) );
 }
 
 // ---- BuildAVX's alignment rule -------------------------------------------------------------------------
@@ -311,8 +291,7 @@ TEST( Builders, BuildAVXRefusesUnalignedVertices )
 	w.BuildAVX( bvhvec4slice( wide.data(), n * 3, 32 ) );
 	ref.BuildAVX( (const bvhvec4*)f.data(), n );
 	EXPECT_STREQ( w.LastError(), "" );
-	std::string why;
-	EXPECT_TRUE( SameNodes( w, ref, &why ) ) << why;
+	EXPECT_TRUE( tbt::SameTree( w, ref ) );
 	// BuildHQ has no alignment rule: stride 48 (not a power of two)
 	std::vector<float> wide12( (size_t)n * 3 * 12 );
 	for (size_t i = 0; i < (size_t)n * 3; i++) for (int k = 0; k < 4; k++) wide12[i * 12 + k] = f[i * 4 + k];
@@ -320,7 +299,7 @@ TEST( Builders, BuildAVXRefusesUnalignedVertices )
 	hq.BuildHQ( bvhvec4slice( (const bvhvec4*)wide12.data(), n * 3, 48 ) );
 	hqRef.BuildHQ( (const bvhvec4*)f.data(), n );
 	EXPECT_TRUE( Valid( hq ) );
-	EXPECT_TRUE( SameNodes( hq, hqRef, &why ) ) << why;
+	EXPECT_TRUE( tbt::SameTree( hq, hqRef ) );
 }
 
 // ---- odd inputs, every builder, every ray in double ---------------------------------------------------

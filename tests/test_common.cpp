@@ -453,6 +453,19 @@ TreeWalk WalkTree( const tinybvh::BVH& bvh, bool checkTriangles )
 	return w;
 }
 
+::testing::AssertionResult SameTree( const tinybvh::BVH& a, const tinybvh::BVH& b )
+{
+	if (a.usedNodes != b.usedNodes || a.idxCount != b.idxCount || a.triCount != b.triCount)
+		return ::testing::AssertionFailure() << "usedNodes " << a.usedNodes << " vs " << b.usedNodes << ", idxCount "
+											 << a.idxCount << " vs " << b.idxCount << ", triCount " << a.triCount << " vs " << b.triCount;
+	for (uint32_t i = 0; i < a.usedNodes; i++)
+		if (i != 1 && std::memcmp( &a.bvhNode[i], &b.bvhNode[i], sizeof( tinybvh::BVH::BVHNode ) ) != 0)
+			return ::testing::AssertionFailure() << "first difference at node " << i;
+	for (uint32_t i = 0; i < a.idxCount; i++)
+		if (a.primIdx[i] != b.primIdx[i]) return ::testing::AssertionFailure() << "primIdx differs first at " << i;
+	return ::testing::AssertionSuccess();
+}
+
 ::testing::AssertionResult ValidBVH( const tinybvh::BVH& bvh, const std::vector<uint8_t>* inTree, bool checkTriangles )
 {
 	std::string why;

@@ -150,6 +150,10 @@ TreeWalk WalkTree( const tinybvh::BVH& bvh, bool checkTriangles = true );
 ::testing::AssertionResult ValidBVH( const tinybvh::BVH& bvh, const std::vector<uint8_t>* inTree = nullptr,
 	bool checkTriangles = true );
 
+/// The same tree bit for bit: node and index counts, every node in use (slot 1 is documented as
+/// unused, so its bytes are not compared) and primIdx; names the first difference.
+::testing::AssertionResult SameTree( const tinybvh::BVH& a, const tinybvh::BVH& b );
+
 /// Threads of this process (entries in /proc/self/task); -1 where that cannot be read.
 int ThreadCount();
 

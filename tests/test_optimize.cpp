@@ -3,7 +3,6 @@
 // (against an independent Monte Carlo estimate).
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 
 #include "maint_checks.h"
 
@@ -34,12 +33,7 @@ TEST_P( SceneOptimize, VerboseRoundTripKeepsTheTree )
 	ASSERT_TRUE( back.ConvertFrom( verbose ) ) << back.LastError();
 	ASSERT_TRUE( tbt::ValidBVH( back ) );
 	// the same tree in the same depth-first order: the same nodes, bit for bit
-	ASSERT_EQ( back.usedNodes, bvh.usedNodes );
-	for (uint32_t i = 0; i < bvh.usedNodes; i++)
-	{
-		if (i != 1) { ASSERT_EQ( memcmp( back.bvhNode + i, bvh.bvhNode + i, sizeof( BVH::BVHNode ) ), 0 ) << "node " << i; }
-	}
-	EXPECT_EQ( memcmp( back.primIdx, bvh.primIdx, bvh.idxCount * 4 ), 0 );
+	EXPECT_TRUE( tbt::SameTree( back, bvh ) );
 	EXPECT_TRUE( back.Refit() ) << back.LastError();  // packed parent-before-child
 }
 
@@ -259,11 +253,7 @@ TEST( LeafOps, SplitCombineCompact )
 	// Compact of a packed tree changes nothing
 	BVH compact( bvh );
 	ASSERT_TRUE( compact.Compact() );
-	ASSERT_EQ( compact.usedNodes, bvh.usedNodes );
-	for (uint32_t i = 0; i < bvh.usedNodes; i++)
-	{
-		if (i != 1) { EXPECT_EQ( memcmp( compact.bvhNode + i, bvh.bvhNode + i, sizeof( BVH::BVHNode ) ), 0 ); }
-	}
+	EXPECT_TRUE( tbt::SameTree( compact, bvh ) );
 }
 
 TEST( LeafOps, CompactRemovesHolesAndCycles )
@@ -414,10 +404,7 @@ TEST_P( SceneTreelet, RoundsNeverRaiseSAHAndKeepAnswers )
 	EXPECT_LT( a.SAHCost(), built );
 	ASSERT_TRUE( tbt::ValidBVH( a ) );
 	EXPECT_TRUE( tbt::MatchesOracle( a, mesh.tris, rays, 62 ) );
-	ASSERT_EQ( a.usedNodes, b.usedNodes );
-	ASSERT_EQ( a.idxCount, b.idxCount );
-	EXPECT_EQ( memcmp( a.bvhNode, b.bvhNode, a.usedNodes * sizeof( BVH::BVHNode ) ), 0 ) << "not deterministic";
-	EXPECT_EQ( memcmp( a.primIdx, b.primIdx, a.idxCount * sizeof( uint32_t ) ), 0 );
+	EXPECT_TRUE( tbt::SameTree( a, b ) ) << "not deterministic";
 }
 
 INSTANTIATE_TEST_SUITE_P( Scenes, SceneTreelet, ::testing::Values( "teapot", "legocar", "dragon_lowres", "samurai_monastry" ) );

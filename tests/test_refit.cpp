@@ -2,7 +2,6 @@
 // refitted tree is valid and answers like brute force and like a fresh build; refusals (trees that
 // are not refittable, node arrays with holes or out of order) leave a clear error; odd input.
 #include <cmath>
-#include <cstring>
 #include <limits>
 
 #include "maint_checks.h"
@@ -31,15 +30,6 @@ class SceneRefit : public ::testing::TestWithParam<std::string>
 		differentPrim += a[i].hit && a[i].prim != b[i].prim;
 	}
 	if (differentPrim * 1000 > a.size()) return ::testing::AssertionFailure() << differentPrim << " rays hit another primitive";
-	return ::testing::AssertionSuccess();
-}
-
-// Every node in use (all but the unused slot 1) bit for bit.
-::testing::AssertionResult SameNodes( const BVH& a, const BVH& b )
-{
-	if (a.usedNodes != b.usedNodes) return ::testing::AssertionFailure() << a.usedNodes << " vs " << b.usedNodes << " nodes";
-	for (uint32_t i = 0; i < a.usedNodes; i++)
-		if (i != 1 && memcmp( a.bvhNode + i, b.bvhNode + i, sizeof( BVH::BVHNode ) ) != 0) return ::testing::AssertionFailure() << "node " << i << " differs";
 	return ::testing::AssertionSuccess();
 }
 
@@ -75,7 +65,7 @@ TEST_P( SceneRefit, AnimatedRefitMatchesBruteForceAndFreshBuild )
 	BVH original;
 	original.Build( mesh.tris.data(), n );
 	ASSERT_EQ( bvh.usedNodes, original.usedNodes );
-	EXPECT_TRUE( SameNodes( bvh, original ) );
+	EXPECT_TRUE( tbt::SameTree( bvh, original ) );
 }
 
 TEST_P( SceneRefit, IndexedRefitFollowsSharedVertices )
@@ -154,7 +144,7 @@ TEST( Refit, RefusesTreesThatAreNotRefittable )
 	bvh.refittable = false;  // what BuildHQ (and a TLAS build) leaves
 	EXPECT_FALSE( bvh.Refit() );
 	EXPECT_NE( std::string( bvh.LastError() ).find( "cannot be refitted" ), std::string::npos ) << bvh.LastError();
-	EXPECT_TRUE( SameNodes( bvh, before ) ) << "a refused refit changed the tree";
+	EXPECT_TRUE( tbt::SameTree( bvh, before ) ) << "a refused refit changed the tree";
 	bvh.Build( mesh.tris.data(), mesh.triCount );  // a new build makes it refittable again
 	EXPECT_TRUE( bvh.refittable );
 	EXPECT_TRUE( bvh.Refit() ) << bvh.LastError();
@@ -165,7 +155,7 @@ TEST( Refit, RefusesTreesThatAreNotRefittable )
 	const BVH hqBefore( hq );
 	EXPECT_FALSE( hq.Refit() );
 	EXPECT_NE( std::string( hq.LastError() ).find( "BuildHQ" ), std::string::npos ) << hq.LastError();
-	EXPECT_TRUE( SameNodes( hq, hqBefore ) );
+	EXPECT_TRUE( tbt::SameTree( hq, hqBefore ) );
 }
 
 // Turns an interior node whose children are both leaves into one leaf in place: the children's

@@ -99,13 +99,7 @@ TEST_P( SceneSerialize, RoundTripGivesTheSameTreeAndHits )
 		EXPECT_STREQ( loaded.LastError(), "" );
 		EXPECT_EQ( loaded.buildThreads, 1u ) << "Load must keep the object's settings";
 		ASSERT_TRUE( tbt::ValidBVH( loaded ) );
-		ASSERT_EQ( loaded.usedNodes, bvh.usedNodes );
-		ASSERT_EQ( loaded.idxCount, bvh.idxCount );
-		EXPECT_EQ( memcmp( loaded.primIdx, bvh.primIdx, (size_t)bvh.idxCount * 4 ), 0 );
-		for (uint32_t i = 0; i < bvh.usedNodes; i++)
-		{
-			if (i != 1) { ASSERT_EQ( memcmp( loaded.bvhNode + i, bvh.bvhNode + i, sizeof( BVH::BVHNode ) ), 0 ) << "node " << i; }
-		}
+		ASSERT_TRUE( tbt::SameTree( loaded, bvh ) );
 		EXPECT_EQ( loaded.SAHCost(), bvh.SAHCost() );
 		const tbt::SceneBounds bounds = tbt::BoundsOf( tbt::Floats( mesh.tris ), n );
 		const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), n, bounds, tbt::TestRayCount( 20000 ), 21 );

@@ -1,6 +1,5 @@
 // test_threads.cpp - the multithreaded build: the same tree for every thread count, no thread left
 // behind after many builds, and many threads tracing one BVH at once.
-#include <cstring>
 #include <thread>
 
 #include "test_common.h"
@@ -9,25 +8,6 @@ using tinybvh::BVH;
 
 namespace
 {
-
-::testing::AssertionResult SameTree( const BVH& a, const BVH& b )
-{
-	if (a.usedNodes != b.usedNodes || a.idxCount != b.idxCount || a.triCount != b.triCount)
-		return ::testing::AssertionFailure() << "usedNodes " << a.usedNodes << " vs " << b.usedNodes << ", idxCount "
-											 << a.idxCount << " vs " << b.idxCount;
-	// node 1 is documented as unused: its bytes are not part of the tree
-	if (std::memcmp( &a.bvhNode[0], &b.bvhNode[0], sizeof( BVH::BVHNode ) ) != 0)
-		return ::testing::AssertionFailure() << "root nodes differ";
-	if (a.usedNodes > 2 && std::memcmp( &a.bvhNode[2], &b.bvhNode[2], ( a.usedNodes - 2 ) * sizeof( BVH::BVHNode ) ) != 0)
-	{
-		for (uint32_t i = 2; i < a.usedNodes; i++)
-			if (std::memcmp( &a.bvhNode[i], &b.bvhNode[i], sizeof( BVH::BVHNode ) ) != 0)
-				return ::testing::AssertionFailure() << "first difference at node " << i;
-	}
-	if (std::memcmp( a.primIdx, b.primIdx, a.idxCount * sizeof( uint32_t ) ) != 0)
-		return ::testing::AssertionFailure() << "primIdx differs";
-	return ::testing::AssertionSuccess();
-}
 
 class ThreadScene : public ::testing::TestWithParam<std::string>
 {
@@ -52,7 +32,7 @@ TEST_P( ThreadScene, SameTreeForEveryThreadCount )
 			BVH bvh;
 			build( bvh, threads );
 			ASSERT_TRUE( tbt::ValidBVH( bvh ) ) << "buildThreads " << threads;
-			EXPECT_TRUE( SameTree( reference, bvh ) ) << GetParam() << " form " << form << " (0 flat, 1 indexed, 2 quick), buildThreads "
+			EXPECT_TRUE( tbt::SameTree( reference, bvh ) ) << GetParam() << " form " << form << " (0 flat, 1 indexed, 2 quick), buildThreads "
 													  << threads << " vs 1";
 		}
 		// and rebuilding one object with changing thread counts
@@ -60,7 +40,7 @@ TEST_P( ThreadScene, SameTreeForEveryThreadCount )
 		for (uint32_t threads : { 8u, 1u, 3u })
 		{
 			build( again, threads );
-			EXPECT_TRUE( SameTree( reference, again ) ) << "rebuild with buildThreads " << threads;
+			EXPECT_TRUE( tbt::SameTree( reference, again ) ) << "rebuild with buildThreads " << threads;
 		}
 	}
 }

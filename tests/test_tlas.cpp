@@ -231,12 +231,6 @@ TEST( TLAS, SameTreeForEveryThreadCount )
 	reference.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
 	ASSERT_STREQ( reference.LastError(), "" );
 	ASSERT_TRUE( tbt::ValidBVH( reference, nullptr, false ) );
-	auto same = [&]( const BVH& b ) {
-		if (b.usedNodes != reference.usedNodes || b.idxCount != reference.idxCount) return false;
-		if (memcmp( &b.bvhNode[0], &reference.bvhNode[0], sizeof( BVH::BVHNode ) ) != 0) return false;  // node 1 is unused
-		if (memcmp( &b.bvhNode[2], &reference.bvhNode[2], ( b.usedNodes - 2 ) * sizeof( BVH::BVHNode ) ) != 0) return false;
-		return memcmp( b.primIdx, reference.primIdx, b.idxCount * sizeof( uint32_t ) ) == 0;
-	};
 	BVH again;
 	for (uint32_t threads : { 2u, 3u, 8u, 0u, 1u, 2u })
 	{
@@ -244,10 +238,23 @@ TEST( TLAS, SameTreeForEveryThreadCount )
 		fresh.buildThreads = again.buildThreads = threads;
 		fresh.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
 		again.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
-		EXPECT_TRUE( same( fresh ) ) << "buildThreads " << threads << " vs 1";
-		EXPECT_TRUE( same( again ) ) << "rebuild with buildThreads " << threads;
+		EXPECT_TRUE( tbt::SameTree( reference, fresh ) ) << "buildThreads " << threads << " vs 1";
+		EXPECT_TRUE( tbt::SameTree( reference, again ) ) << "rebuild with buildThreads " << threads;
 	}
 	CompareWithFlattened( again, cubes.scene, WorldRays( cubes.scene.flat, RayCount( 4000 ), 23 ) );
+}
+
+// Leaves, and instances past the first of their leaf, of a float or double TLAS; each of those
+// extra instances goes to extra( first of the leaf, extra one ).
+template <class TLAS, class F> void CountLeafSharing( const TLAS& tlas, uint64_t& leaves, uint64_t& shared, F&& extra )
+{
+	for (uint64_t i = 0; i < tlas.usedNodes; i++)
+	{
+		const auto& n = tlas.bvhNode[i];
+		if (i == 1 || !n.isLeaf()) continue;
+		leaves++;
+		for (uint64_t k = 1; k < n.triCount; k++) shared++, extra( tlas.primIdx[n.leftFirst], tlas.primIdx[n.leftFirst + k] );
+	}
 }
 
 // The TLAS builders price an instance as a BLAS traversal (InstanceCost), not as one triangle: every
@@ -264,9 +271,10 @@ TEST( TLAS, LeavesHoldOneInstance )
 	s.inst[7].transform = s.inst[3].transform;  // two instances in the same place (coincident surfaces)
 	s.flat.clear();
 	for (const BLASInstance& in : s.inst) AppendTransformed( tris, in.transform, s.flat );
-	auto sameBox = []( const BLASInstance& a, const BLASInstance& b ) {
-		return a.aabbMin.x == b.aabbMin.x && a.aabbMin.y == b.aabbMin.y && a.aabbMin.z == b.aabbMin.z &&
-			a.aabbMax.x == b.aabbMax.x && a.aabbMax.y == b.aabbMax.y && a.aabbMax.z == b.aabbMax.z;
+	auto sameBox = [&]( uint64_t a, uint64_t b ) {
+		const BLASInstance &x = s.inst[a], &y = s.inst[b];
+		EXPECT_TRUE( x.aabbMin.x == y.aabbMin.x && x.aabbMin.y == y.aabbMin.y && x.aabbMin.z == y.aabbMin.z &&
+			x.aabbMax.x == y.aabbMax.x && x.aabbMax.y == y.aabbMax.y && x.aabbMax.z == y.aabbMax.z ) << "instances " << a << " and " << b << " share a leaf";
 	};
 	for (const bool sweep : { false, true })
 	{
@@ -276,18 +284,8 @@ TEST( TLAS, LeavesHoldOneInstance )
 		tlas.Build( s.inst.data(), 600, cubes.list, 1 );
 		EXPECT_STREQ( tlas.LastError(), "" );
 		EXPECT_EQ( tlas.c_int, 1.0f );
-		uint32_t leaves = 0, shared = 0;
-		for (uint32_t i = 0; i < tlas.usedNodes; i++)
-		{
-			const BVH::BVHNode& n = tlas.bvhNode[i];
-			if (i == 1 || !n.isLeaf()) continue;
-			leaves++;
-			for (uint32_t k = 1; k < n.triCount; k++)
-			{
-				shared++;
-				EXPECT_TRUE( sameBox( s.inst[tlas.primIdx[n.leftFirst]], s.inst[tlas.primIdx[n.leftFirst + k]] ) ) << "leaf " << i;
-			}
-		}
+		uint64_t leaves = 0, shared = 0;
+		CountLeafSharing( tlas, leaves, shared, sameBox );
 		EXPECT_EQ( leaves + shared, 600u );
 		EXPECT_LE( shared, 1u );  // at most instances 3 and 7 together
 		CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 4000 ), 5 ) );
@@ -303,11 +301,7 @@ TEST( TLAS, LeavesHoldOneInstance )
 	BVH_Double tlasD;
 	ASSERT_TRUE( tlasD.Build( instD.data(), 600, listD, 1 ) );
 	uint64_t leavesD = 0, sharedD = 0;
-	for (uint64_t i = 0; i < tlasD.usedNodes; i++)
-	{
-		if (i == 1 || !tlasD.bvhNode[i].isLeaf()) continue;
-		leavesD++, sharedD += tlasD.bvhNode[i].triCount - 1;
-	}
+	CountLeafSharing( tlasD, leavesD, sharedD, sameBox );  // the same instances and boxes as the float scene
 	EXPECT_EQ( leavesD + sharedD, 600u );
 	EXPECT_LE( sharedD, 1u );
 	EXPECT_EQ( tlasD.c_int, 1.0f );
