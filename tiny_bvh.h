@@ -1893,8 +1893,9 @@ struct BinScale
 };
 
 // Every SAH sweep prices boxes by their half areas in units of the node's largest extent: no
-// overflow at 1e37, and a common scale leaves the ranking of costs unchanged, so zero-area nodes
-// need no division. False for a node without extent (all primitives at one point: a leaf).
+// overflow at 1e37, and a common scale leaves the ranking of costs unchanged. Costs are never divided
+// by the node's area, so flat nodes are fine. False for a node without extent (all primitives at
+// one point: a leaf).
 inline bool SweepScale( const bvhvec3& bmin, const bvhvec3& bmax, float& invExt, float& area )
 {
 	const bvhvec3 ext = bmax - bmin;
@@ -7308,13 +7309,22 @@ namespace detail {
 
 template <> const int InstIdxBitsCheck<INST_IDX_BITS>::value = INST_IDX_BITS;
 
+// True when all n values are finite: x * 0 is 0 for a finite x and NaN for inf or NaN, so one sum
+// tells, without a branch per value (Update checks 24 values per instance). Like std::isfinite, it
+// needs IEEE arithmetic: -ffast-math (finite-math-only) may fold it to true.
+template <class T> inline bool AllFinite( const T* v, int n )
+{
+	T z = 0;
+	for (int i = 0; i < n; i++) z += v[i] * (T)0;
+	return z == 0;
+}
+
 // 4x4 inverse by cofactors, in double. Only affine matrices (last row 0 0 0 1) are accepted: the
 // traversal moves rays with tinybvh_transform_point / _vector. False when singular (|det| tiny
 // against the scale of the 3x3 part) or when anything is not finite.
 template <class T> inline bool InvertAffine( const T* m, T* inv )
 {
-	for (int i = 0; i < 16; i++) if (!std::isfinite( (double)m[i] )) return false;
-	if (m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1) return false;
+	if (!AllFinite( m, 12 ) || m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1) return false;
 	const double a = m[0], b = m[1], c = m[2], d = m[4], e = m[5], f = m[6], g = m[8], h = m[9], k = m[10];
 	const double A = e * k - f * h, B = f * g - d * k, C = d * h - e * g;
 	const double det = a * A + b * B + c * C;
@@ -7326,8 +7336,10 @@ template <class T> inline bool InvertAffine( const T* m, T* inv )
 		( c * d - a * f ) * r, 0, C * r, ( b * g - a * h ) * r, ( a * e - b * d ) * r, 0 };
 	for (int row = 0; row < 3; row++)  // translation: -R^-1 t
 		o[row * 4 + 3] = -( o[row * 4] * m[3] + o[row * 4 + 1] * m[7] + o[row * 4 + 2] * m[11] );
-	for (int i = 0; i < 12; i++) if (!std::isfinite( (T)o[i] )) return false;
-	for (int i = 0; i < 12; i++) inv[i] = (T)o[i];
+	T out[12];
+	for (int i = 0; i < 12; i++) out[i] = (T)o[i];
+	if (!AllFinite( out, 12 )) return false;  // a float inverse can overflow
+	for (int i = 0; i < 12; i++) inv[i] = out[i];
 	inv[12] = inv[13] = inv[14] = 0, inv[15] = 1;
 	return true;
 }

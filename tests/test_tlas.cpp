@@ -384,6 +384,19 @@ TEST( TLAS, SingularAndBadInstancesRejected )
 	tlas.Build( s.inst.data(), (uint32_t)s.inst.size(), bunnies.list, 1 );
 	EXPECT_NE( std::string( tlas.LastError() ).find( "4 instance(s) left out (first: 2)" ), std::string::npos ) << tlas.LastError();
 	CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 10000 ), 5 ) );  // only the two good ones
+	// a NaN or an infinity in any cell, and an inverse beyond float's range (scale 1e-39: not singular
+	// against its own scale, but 1 / 1e-39 overflows a float), are rejected
+	for (int cell = 0; cell < 16; cell++) for (const float bad : { std::nanf( "" ), INFINITY, -INFINITY })
+	{
+		BLASInstance b( 0 );
+		b.transform[cell] = bad;
+		EXPECT_FALSE( b.Update( &blas ) ) << "cell " << cell << " = " << bad;
+	}
+	BLASInstance tiny( 0 );
+	tiny.transform[0] = tiny.transform[5] = tiny.transform[10] = 1e-39f;
+	EXPECT_FALSE( tiny.Update( &blas ) );
+	tiny.transform[0] = tiny.transform[5] = tiny.transform[10] = 1e-30f;  // 1e30 fits
+	EXPECT_TRUE( tiny.Update( &blas ) );
 	// Update's inverse really inverts
 	BLASInstance ok( 0 );
 	tbt::Rng rng( 1 );
@@ -609,5 +622,12 @@ TEST( TLAS, DoubleTLASAtLargeOffset )
 	instD[0].transform[0] = instD[0].transform[1] = instD[0].transform[2] = 0;
 	tlasD.Build( instD.data(), 10, listD, 2 );
 	EXPECT_NE( std::string( tlasD.LastError() ).find( "1 instance(s) left out (first: 0)" ), std::string::npos ) << tlasD.LastError();
+	// a NaN or an infinity in any cell is rejected in double too
+	for (int cell = 0; cell < 16; cell++) for (const double bad : { std::nan( "" ), (double)INFINITY, -(double)INFINITY })
+	{
+		BLASInstanceEx b = instD[1];
+		b.transform[cell] = bad;
+		EXPECT_FALSE( b.Update( &blasD ) ) << "cell " << cell << " = " << bad;
+	}
 }
 #endif
