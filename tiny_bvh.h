@@ -581,7 +581,7 @@ public:
 	void Build( void ( *getAABB )( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ), uint32_t primCount );
 #endif
 	/// TLAS over instances of the BLASes in blasList ([tlas]): calls instances[i].Update, then the
-	/// binned builder (full sweep with useFullSweep) over the world boxes, pricing an instance as a BLAS
+	/// binned record builder of BuildAVX (full sweep with useFullSweep) over the world boxes, pricing an instance as a BLAS
 	/// traversal: one instance per leaf, unless instances share a box. Both arrays stay borrowed until the next Build.
 	void Build( BLASInstance* instances, uint32_t instCount, BVHBase** blasList, uint32_t blasCount );
 	/// True if any triangle comes within r of pos (closest-point distance <= r); triangles only.
@@ -1929,6 +1929,8 @@ struct Builder
 	bool SpatialSplitNode( const Task& t, Task& left, Task& right, bool mayFork ) const;
 	static bool PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t threads, Box4& rootCent, BVH::Fragment*& rec );
 	static bool AlignedVertices( BVH& bvh, const bvhvec4slice& v, const char* who );
+	// BuildAVX's records of node t: in the buffer of the node's depth parity (see PartitionRecords).
+	BVH::Fragment* Records( const Task& t ) const { return ( ( t.depth & 1 ) ? frag2 : frag ) + t.first; }
 
 		// Per-axis scale that maps centroid sums to [0, bins); 0 for an axis without extent.
 	static void AxisScales( const Box4& cent, uint32_t bins, float smin[3], float scale[3] )
@@ -2035,9 +2037,12 @@ struct Builder
 	}
 
 	// A small node (most nodes of a tree are): the sweep of SplitBinned over the few occupied bins only,
-	// without filling BINS x 3 boxes. The same split bit for bit: a union of boxes is exact in any
-	// order, each candidate cost is the same expression of the same values, and visiting the candidates
-	// in SweepBins' order (bins descending; ties keep the first) picks the same bin.
+	// without filling BINS x 3 boxes (BuildAVX's too: -9% instructions of a 50000-triangle build).
+	// The same split: a union of boxes is exact in any order, each candidate cost is the same
+	// expression of the same values, and visiting the candidates in SweepBins' order (bins descending;
+	// ties keep the first) picks the same bin. Bit for bit where the compiler contracts both
+	// expressions alike (checked with -ffp-contract=off): an FMA in only one of them can round a
+	// near-tie the other way.
 	enum { SMALL_NODE = 4 };
 	template <uint32_t BINS> Split SplitSmall( const Task& t, const BVH::BVHNode& node ) const
 	{
@@ -2053,9 +2058,10 @@ struct Builder
 		const uint32_t n = t.count;
 		f4 lo[SMALL_NODE], hi[SMALL_NODE];
 		float pos[SMALL_NODE][4];
+		const BVH::Fragment* rec = avx ? Records( t ) : nullptr;
 		for (uint32_t i = 0; i < n; i++)
 		{
-			const float* f = &frag[idx[t.first + i]].bmin.x;
+			const float* f = avx ? &rec[i].bmin.x : &frag[idx[t.first + i]].bmin.x;
 			lo[i] = f4_load3( f ), hi[i] = f4_load3( f + 4 );
 			bs.Pos( lo[i], hi[i], pos[i] );
 		}
@@ -2142,7 +2148,7 @@ struct Builder
 	bool Leaf( const Task& t ) const
 	{
 		if (!avx) return false;
-		const BVH::Fragment* rec = ( ( t.depth & 1 ) ? frag2 : frag ) + t.first;
+		const BVH::Fragment* rec = Records( t );
 		for (uint32_t i = 0; i < t.count; i++) idx[t.first + i] = rec[i].primIdx;
 		return false;
 	}
@@ -2155,8 +2161,8 @@ struct Builder
 		node.leftFirst = t.first, node.triCount = t.count;  // a leaf unless split below
 		if (t.count < 2) return Leaf( t );
 		const bool top = t.count > TINYBVH_TOP_BINS_ABOVE;
-		Split s = quick ? SplitMidpoint( t ) : avx ? ( top ? SplitAVX<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitAVX<BVHBINS>( t, node, mayFork ) )
-			: top ? SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork ) : t.count <= SMALL_NODE ? SplitSmall<BVHBINS>( t, node ) : SplitBinned<BVHBINS>( t, node, mayFork );
+		Split s = quick ? SplitMidpoint( t ) : top ? ( avx ? SplitAVX<TINYBVH_TOP_BINS>( t, node, mayFork ) : SplitBinned<TINYBVH_TOP_BINS>( t, node, mayFork ) )
+			: t.count <= SMALL_NODE ? SplitSmall<BVHBINS>( t, node ) : avx ? SplitAVX<BVHBINS>( t, node, mayFork ) : SplitBinned<BVHBINS>( t, node, mayFork );
 		if (s.axis < 0) return Leaf( t );
 		if (t.depth >= 32)  // depth limit: object median on the longest centroid axis
 			s.axis = LongestAxis( t.cent ), s.median = true;
@@ -2529,7 +2535,7 @@ template <uint32_t BINS> Split Builder::SplitAVX( const Task& t, const BVH::BVHN
 {
 	float smin[3], scale[3];
 	AxisScales( t.cent, BINS, smin, scale );
-	const BVH::Fragment* records = ( t.depth & 1 ) ? frag2 : frag;  // see PartitionRecords
+	const BVH::Fragment* records = Records( t ) - t.first;  // BinNode hands out ranges from t.first on
 #if TINYBVH_AVX2
 	AVXBins<BINS> packed;
 	BinNode( t, mayFork, packed, [&]( uint32_t first, uint32_t count, AVXBins<BINS>& out ) {
@@ -2638,7 +2644,7 @@ inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& 
 	// Out of place, from this depth's buffer into the other one, without branches: every record is
 	// written at both ends and only one end advances. The source stays intact, so a node that ends up
 	// a leaf after all still finds its records where its depth says.
-	BVH::Fragment* src = ( ( t.depth & 1 ) ? frag2 : frag ) + t.first;
+	BVH::Fragment* src = Records( t );
 	BVH::Fragment* rec = ( ( t.depth & 1 ) ? frag : frag2 ) + t.first;
 	const int a = s.axis;
 	uint32_t leftCount;
@@ -2740,35 +2746,38 @@ inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t th
 			BVH::Fragment& f = bvh.fragment[i];
 			f.primIdx = i, f.clipped = 0;
 #if TINYBVH_AVX2
-			uint32_t i0 = i * 3, i1 = i0 + 1, i2 = i0 + 2;
-			bool ok = true;
-			if (in.indices)
+			if (!in.boxes && !in.getAABB)  // triangles: three aligned vector loads (see AlignedVertices)
 			{
-				i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];
-				ok = i0 < in.verts.count && i1 < in.verts.count && i2 < in.verts.count;
+				uint32_t i0 = i * 3, i1 = i0 + 1, i2 = i0 + 2;
+				bool ok = true;
+				if (in.indices)
+				{
+					i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];
+					ok = i0 < in.verts.count && i1 < in.verts.count && i2 < in.verts.count;
+				}
+				__m128 lo = _mm_set1_ps( 1e30f ), hi = _mm_set1_ps( -1e30f );
+				if (ok)
+				{
+					const __m128 v0 = _mm_load_ps( VertexAt( in.verts, i0 ) ), v1 = _mm_load_ps( VertexAt( in.verts, i1 ) ), v2 = _mm_load_ps( VertexAt( in.verts, i2 ) );
+					const __m128 sign = _mm_set1_ps( -0.0f ), limit = _mm_set1_ps( 1e37f );
+					const __m128 usable = _mm_and_ps( _mm_and_ps( _mm_cmple_ps( _mm_andnot_ps( sign, v0 ), limit ),
+						_mm_cmple_ps( _mm_andnot_ps( sign, v1 ), limit ) ), _mm_cmple_ps( _mm_andnot_ps( sign, v2 ), limit ) );
+					ok = ( _mm_movemask_ps( usable ) & 7 ) == 7;  // false for NaN too
+					lo = _mm_min_ps( _mm_min_ps( v0, v1 ), v2 ), hi = _mm_max_ps( _mm_max_ps( v0, v1 ), v2 );
+				}
+				if (!ok) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
+				const __m128 w0 = _mm_castsi128_ps( _mm_setr_epi32( -1, -1, -1, 0 ) );
+				lo = _mm_and_ps( lo, w0 ), hi = _mm_and_ps( hi, w0 );
+				_mm_storeu_ps( &f.bmin.x, _mm_or_ps( lo, _mm_castsi128_ps( _mm_setr_epi32( 0, 0, 0, (int)i ) ) ) );
+				_mm_storeu_ps( &f.bmax.x, hi );
+				const f4 c = f4_add( lo, hi );
+				part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
+				continue;
 			}
-			__m128 lo = _mm_set1_ps( 1e30f ), hi = _mm_set1_ps( -1e30f );
-			if (ok)
-			{
-				const __m128 v0 = _mm_load_ps( VertexAt( in.verts, i0 ) ), v1 = _mm_load_ps( VertexAt( in.verts, i1 ) ), v2 = _mm_load_ps( VertexAt( in.verts, i2 ) );
-				const __m128 sign = _mm_set1_ps( -0.0f ), limit = _mm_set1_ps( 1e37f );
-				const __m128 usable = _mm_and_ps( _mm_and_ps( _mm_cmple_ps( _mm_andnot_ps( sign, v0 ), limit ),
-					_mm_cmple_ps( _mm_andnot_ps( sign, v1 ), limit ) ), _mm_cmple_ps( _mm_andnot_ps( sign, v2 ), limit ) );
-				ok = ( _mm_movemask_ps( usable ) & 7 ) == 7;  // false for NaN too
-				lo = _mm_min_ps( _mm_min_ps( v0, v1 ), v2 ), hi = _mm_max_ps( _mm_max_ps( v0, v1 ), v2 );
-			}
-			if (!ok) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
-			const __m128 w0 = _mm_castsi128_ps( _mm_setr_epi32( -1, -1, -1, 0 ) );
-			lo = _mm_and_ps( lo, w0 ), hi = _mm_and_ps( hi, w0 );
-			_mm_storeu_ps( &f.bmin.x, _mm_or_ps( lo, _mm_castsi128_ps( _mm_setr_epi32( 0, 0, 0, (int)i ) ) ) );
-			_mm_storeu_ps( &f.bmax.x, hi );
-			const f4 c = f4_add( lo, hi );
-			part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
-#else
+#endif
 			if (!PrimitiveBox( in, i, f.bmin, f.bmax )) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
 			const f4 lo = f4_load3( &f.bmin.x ), hi = f4_load3( &f.bmax.x ), c = f4_add( lo, hi );
 			part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
-#endif
 		}
 	} );
 	Box4 box;
@@ -2821,7 +2830,7 @@ inline void Builder::BuildAVX( BVH& bvh, const BuildInput& in )
 		while (!( bvh.fragment[first].bmin.x <= bvh.fragment[first].bmax.x )) first++;
 		rec[0] = bvh.fragment[first];
 	}
-	Builder b{ bvh, rec, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, bvh.c_int };
+	Builder b{ bvh, rec, bvh.primIdx, bvh.scratchNode, threads, false, bvh.c_trav, PrimitiveCost( bvh, in ) };
 	b.avx = true, b.frag2 = rec + bvh.idxCount;
 	b.Run( rootCent, bvh.idxCount );  // primIdx too: see Leaf
 	if (!inNodes) bvh.Free( rec );
@@ -7557,7 +7566,11 @@ void BVH::Build( BLASInstance* instances, uint32_t instCount, BVHBase** blases, 
 			while (i < f && !firstRejected.compare_exchange_weak( f, i )) {}
 		}
 	} );
-	detail::Builder::Build( *this, in, false );
+	// BuildAVX's record builder: Build's bins and SAH, but the boxes are copied once and then streamed
+	// instead of reached through primIdx (2 threads: 0.63x the time at 100000 instances, 0.83x at 10000,
+	// the same SAH; without AVX2, where the records go through Build's Bins, 0.67x and 0.77x).
+	// The full sweep, when asked for, is Build's.
+	if (useFullSweep) detail::Builder::Build( *this, in, false ); else detail::Builder::BuildAVX( *this, in );
 	instList = instances ? instances : (BLASInstance*)this;  // non-null even when empty: still a TLAS (rays miss)
 	blasList = blases, blasCount = count, refittable = false;
 	char msg[160];

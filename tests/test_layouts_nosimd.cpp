@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -122,3 +123,52 @@ TEST( NoSimd, DoubleMatchesFloat )
 }
 
 } // namespace
+
+// The TLAS build without intrinsics (BuildAVX's record builder on its scalar helpers): 1500
+// instances (several build threads), some rejected, the first among them; hits against one plain
+// BVH over the transformed triangles of the accepted instances.
+TEST( NoSimd, TLASMatchesFlattenedBVH )
+{
+	tbt::Shape ball = tbt::Icosphere( 1 );
+	const std::vector<float> f = ball.Flat4();
+	std::vector<bvhvec4> tris;
+	for (size_t i = 0; i < f.size(); i += 4) tris.push_back( bvhvec4( f[i], f[i + 1], f[i + 2], 0 ) );
+	BVH blas;
+	blas.Build( tris.data(), (uint32_t)tris.size() / 3 );
+	BVHBase* list[1] = { &blas };
+	const uint32_t n = 1500;
+	std::vector<BLASInstance> inst( n );
+	std::vector<bvhvec4> flat;
+	uint32_t accepted = 0;
+	for (uint32_t i = 0; i < n; i++)
+	{
+		const float a = Rand() * 6.2831853f, s = 0.2f + Rand() * 0.8f;
+		bvhmat4& m = inst[i].transform;
+		m[0] = std::cos( a ) * s, m[2] = std::sin( a ) * s, m[8] = -std::sin( a ) * s, m[10] = std::cos( a ) * s, m[5] = s;
+		m[3] = Rand() * 40, m[7] = Rand() * 40, m[11] = Rand() * 40;
+		if (i % 97 == 0) { m[5] = 0; continue; }  // singular: left out (instance 0 too)
+		accepted++;
+		for (const bvhvec4& v : tris)
+			flat.push_back( bvhvec4( m[0] * v.x + m[1] * v.y + m[2] * v.z + m[3], m[4] * v.x + m[5] * v.y + m[6] * v.z + m[7],
+				m[8] * v.x + m[9] * v.y + m[10] * v.z + m[11], 0 ) );
+	}
+	BVH tlas, ref;
+	tlas.buildThreads = 2;
+	tlas.Build( inst.data(), n, list, 1 );
+	EXPECT_NE( std::string( tlas.LastError() ).find( "16 instance(s) left out (first: 0)" ), std::string::npos ) << tlas.LastError();
+	std::string why;
+	EXPECT_TRUE( tlas.Validate( &why ) ) << why;
+	EXPECT_EQ( tlas.idxCount, accepted );
+	ref.Build( flat.data(), (uint32_t)flat.size() / 3 );
+	int hits = 0, bad = 0;
+	for (int i = 0; i < 20000; i++)
+	{
+		const bvhvec3 o( Rand() * 40, Rand() * 40, -5.0f ), d( Rand() - 0.5f, Rand() - 0.5f, 1.0f );
+		Ray a( o, d ), b( o, d );
+		tlas.Intersect( a ), ref.Intersect( b );
+		hits += b.hit.t < 1e30f;
+		bad += ( a.hit.t < 1e30f ) != ( b.hit.t < 1e30f ) || std::fabs( a.hit.t - b.hit.t ) > 1e-3f;  // edges: rounding of the transforms
+	}
+	EXPECT_GT( hits, 1000 );
+	EXPECT_LE( bad, 40 );
+}

@@ -159,6 +159,14 @@ std::vector<bvhvec4> ToVec4( const std::vector<float>& f )
 	return v;
 }
 
+// The unit cube around the origin, 12 triangles: the BLAS of the many-instance tests.
+std::vector<bvhvec4> CenteredCube()
+{
+	tbt::Shape cube = tbt::GridCube( 1 );
+	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
+	return ToVec4( cube.Flat4() );
+}
+
 } // namespace
 
 TEST( TLAS, MatchesFlattenedBVH )
@@ -204,9 +212,7 @@ TEST( TLAS, EveryBLASLayoutAndInstanceIndex )
 
 TEST( TLAS, TenThousandInstances )
 {
-	tbt::Shape cube = tbt::GridCube( 1 );  // 12 triangles
-	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
-	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
+	const std::vector<bvhvec4> tris = CenteredCube();
 	OneBLAS cubes( tris, 10000, 5, 60 );
 	Scene& s = cubes.scene;
 	BVH tlas;
@@ -221,9 +227,7 @@ TEST( TLAS, TenThousandInstances )
 // object is rebuilt with changing counts.
 TEST( TLAS, SameTreeForEveryThreadCount )
 {
-	tbt::Shape cube = tbt::GridCube( 1 );
-	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
-	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
+	const std::vector<bvhvec4> tris = CenteredCube();
 	OneBLAS cubes( tris, 3000, 21, 40 );
 	std::vector<BLASInstance>& inst = cubes.scene.inst;
 	BVH reference;
@@ -244,6 +248,52 @@ TEST( TLAS, SameTreeForEveryThreadCount )
 	CompareWithFlattened( again, cubes.scene, WorldRays( cubes.scene.flat, RayCount( 4000 ), 23 ) );
 }
 
+#ifndef NO_CUSTOM_GEOMETRY
+// The TLAS build runs BuildAVX's record builder over the instance boxes. Its tree has the cost of
+// Build's binned tree over the same boxes (custom geometry at the instance cost InstanceCost: 100
+// with c_int = c_trav = 1), within rounding; rejected instances (the first one among them) are left
+// out on every thread count.
+const BLASInstance* g_boxes = nullptr;
+void InstanceBox( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ) { bmin = g_boxes[i].aabbMin, bmax = g_boxes[i].aabbMax; }
+TEST( TLAS, RecordBuildMatchesBinnedBuild )
+{
+	const std::vector<bvhvec4> tris = CenteredCube();
+	OneBLAS cubes( tris, 5000, 31, 60 );
+	std::vector<BLASInstance>& inst = cubes.scene.inst;
+	Scene kept;  // the scene without the rejected instances
+	std::vector<uint8_t> inTree( inst.size(), 1 );
+	for (uint32_t i = 0; i < inst.size(); i++)
+	{
+		if (i % 61 == 0) { inTree[i] = 0; inst[i].transform[4] = inst[i].transform[5] = inst[i].transform[6] = 0; continue; }  // singular (instance 0 too)
+		AppendTransformed( tris, inst[i].transform, kept.flat );
+		for (uint32_t p = 0; p < tris.size() / 3; p++) kept.flatInst.push_back( i ), kept.flatPrim.push_back( p );
+	}
+	BVH tlas;
+	tlas.buildThreads = 1;
+	tlas.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
+	EXPECT_NE( std::string( tlas.LastError() ).find( "82 instance(s) left out (first: 0)" ), std::string::npos ) << tlas.LastError();
+	ASSERT_EQ( tlas.idxCount, 5000u - 82u );
+	ASSERT_TRUE( tbt::ValidBVH( tlas, &inTree, false ) );
+	BVH binned;
+	binned.c_int = 100;  // InstanceCost( 1, 1 )
+	g_boxes = inst.data();
+	binned.Build( InstanceBox, (uint32_t)inst.size() );
+	g_boxes = nullptr;
+	binned.c_int = 1;
+	ASSERT_EQ( binned.idxCount, tlas.idxCount );
+	EXPECT_NEAR( tlas.SAHCost(), binned.SAHCost(), 1e-4 * binned.SAHCost() );
+	EXPECT_EQ( tlas.usedNodes, binned.usedNodes );
+	for (uint32_t threads : { 2u, 8u })
+	{
+		BVH other;
+		other.buildThreads = threads;
+		other.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
+		EXPECT_TRUE( tbt::SameTree( tlas, other ) ) << "buildThreads " << threads << " vs 1";
+	}
+	CompareWithFlattened( tlas, kept, WorldRays( kept.flat, RayCount( 4000 ), 37 ) );
+}
+#endif
+
 // Leaves, and instances past the first of their leaf, of a float or double TLAS; each of those
 // extra instances goes to extra( first of the leaf, extra one ).
 template <class TLAS, class F> void CountLeafSharing( const TLAS& tlas, uint64_t& leaves, uint64_t& shared, F&& extra )
@@ -263,9 +313,7 @@ template <class TLAS, class F> void CountLeafSharing( const TLAS& tlas, uint64_t
 // and full-sweep builds; the hits still match the flattened scene, and c_int is left as it was.
 TEST( TLAS, LeavesHoldOneInstance )
 {
-	tbt::Shape cube = tbt::GridCube( 1 );
-	cube.Transform( 1, -0.5f, -0.5f, -0.5f );
-	const std::vector<bvhvec4> tris = ToVec4( cube.Flat4() );
+	const std::vector<bvhvec4> tris = CenteredCube();
 	OneBLAS cubes( tris, 600, 21, 12 );
 	Scene& s = cubes.scene;
 	s.inst[7].transform = s.inst[3].transform;  // two instances in the same place (coincident surfaces)
