@@ -581,8 +581,9 @@ public:
 	void Build( void ( *getAABB )( const unsigned i, bvhvec3& bmin, bvhvec3& bmax ), uint32_t primCount );
 #endif
 	/// TLAS over instances of the BLASes in blasList ([tlas]): calls instances[i].Update, then the
-	/// binned record builder of BuildAVX (full sweep with useFullSweep) over the world boxes, pricing an instance as a BLAS
-	/// traversal: one instance per leaf, unless instances share a box. Both arrays stay borrowed until the next Build.
+	/// binned record builder of BuildAVX (full sweep with useFullSweep) over the world boxes, pricing
+	/// an instance as a BLAS traversal: one instance per leaf, unless instances share a box. Both
+	/// arrays stay borrowed until the next Build.
 	void Build( BLASInstance* instances, uint32_t instCount, BVHBase** blasList, uint32_t blasCount );
 	/// True if any triangle comes within r of pos (closest-point distance <= r); triangles only.
 	bool IntersectSphere( const bvhvec3& pos, const float r ) const;
@@ -2728,6 +2729,31 @@ inline uint32_t Builder::PartitionRecords( const Task& t, const Split& s, Box4& 
 	return leftCount;
 }
 
+#if TINYBVH_AVX2
+// PrepareRecords' record of triangle i by three aligned vector loads (see AlignedVertices), with
+// primIdx in the w lane of bmin and clipped = 0 in that of bmax: one store each. False: unusable
+// (an index out of range, a vertex beyond 1e37 or NaN), f left for the caller to empty.
+inline bool AlignedTriangleRecord( const BuildInput& in, uint32_t i, BVH::Fragment& f )
+{
+	uint32_t i0 = i * 3, i1 = i0 + 1, i2 = i0 + 2;
+	if (in.indices)
+	{
+		i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];
+		if (!( i0 < in.verts.count && i1 < in.verts.count && i2 < in.verts.count )) return false;
+	}
+	const __m128 v0 = _mm_load_ps( VertexAt( in.verts, i0 ) ), v1 = _mm_load_ps( VertexAt( in.verts, i1 ) ), v2 = _mm_load_ps( VertexAt( in.verts, i2 ) );
+	const __m128 sign = _mm_set1_ps( -0.0f ), limit = _mm_set1_ps( 1e37f );
+	const __m128 usable = _mm_and_ps( _mm_and_ps( _mm_cmple_ps( _mm_andnot_ps( sign, v0 ), limit ),
+		_mm_cmple_ps( _mm_andnot_ps( sign, v1 ), limit ) ), _mm_cmple_ps( _mm_andnot_ps( sign, v2 ), limit ) );
+	if (( _mm_movemask_ps( usable ) & 7 ) != 7) return false;  // NaN too
+	const __m128 w0 = _mm_castsi128_ps( _mm_setr_epi32( -1, -1, -1, 0 ) );
+	const __m128 lo = _mm_and_ps( _mm_min_ps( _mm_min_ps( v0, v1 ), v2 ), w0 ), hi = _mm_and_ps( _mm_max_ps( _mm_max_ps( v0, v1 ), v2 ), w0 );
+	_mm_storeu_ps( &f.bmin.x, _mm_or_ps( lo, _mm_castsi128_ps( _mm_setr_epi32( 0, 0, 0, (int)i ) ) ) );
+	_mm_storeu_ps( &f.bmax.x, hi );
+	return true;
+}
+#endif
+
 // Fragments (bvh.fragment, per primitive, as Prepare makes them) and the records: the usable ones,
 // in primitive order. Two passes over threads: boxes and per-chunk counts, then the compaction.
 inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t threads, Box4& rootCent, BVH::Fragment*& rec )
@@ -2746,36 +2772,11 @@ inline bool Builder::PrepareRecords( BVH& bvh, const BuildInput& in, uint32_t th
 			BVH::Fragment& f = bvh.fragment[i];
 			f.primIdx = i, f.clipped = 0;
 #if TINYBVH_AVX2
-			if (!in.boxes && !in.getAABB)  // triangles: three aligned vector loads (see AlignedVertices)
-			{
-				uint32_t i0 = i * 3, i1 = i0 + 1, i2 = i0 + 2;
-				bool ok = true;
-				if (in.indices)
-				{
-					i0 = in.indices[i0], i1 = in.indices[i1], i2 = in.indices[i2];
-					ok = i0 < in.verts.count && i1 < in.verts.count && i2 < in.verts.count;
-				}
-				__m128 lo = _mm_set1_ps( 1e30f ), hi = _mm_set1_ps( -1e30f );
-				if (ok)
-				{
-					const __m128 v0 = _mm_load_ps( VertexAt( in.verts, i0 ) ), v1 = _mm_load_ps( VertexAt( in.verts, i1 ) ), v2 = _mm_load_ps( VertexAt( in.verts, i2 ) );
-					const __m128 sign = _mm_set1_ps( -0.0f ), limit = _mm_set1_ps( 1e37f );
-					const __m128 usable = _mm_and_ps( _mm_and_ps( _mm_cmple_ps( _mm_andnot_ps( sign, v0 ), limit ),
-						_mm_cmple_ps( _mm_andnot_ps( sign, v1 ), limit ) ), _mm_cmple_ps( _mm_andnot_ps( sign, v2 ), limit ) );
-					ok = ( _mm_movemask_ps( usable ) & 7 ) == 7;  // false for NaN too
-					lo = _mm_min_ps( _mm_min_ps( v0, v1 ), v2 ), hi = _mm_max_ps( _mm_max_ps( v0, v1 ), v2 );
-				}
-				if (!ok) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
-				const __m128 w0 = _mm_castsi128_ps( _mm_setr_epi32( -1, -1, -1, 0 ) );
-				lo = _mm_and_ps( lo, w0 ), hi = _mm_and_ps( hi, w0 );
-				_mm_storeu_ps( &f.bmin.x, _mm_or_ps( lo, _mm_castsi128_ps( _mm_setr_epi32( 0, 0, 0, (int)i ) ) ) );
-				_mm_storeu_ps( &f.bmax.x, hi );
-				const f4 c = f4_add( lo, hi );
-				part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
-				continue;
-			}
+			const bool ok = in.boxes || in.getAABB ? PrimitiveBox( in, i, f.bmin, f.bmax ) : AlignedTriangleRecord( in, i, f );
+#else
+			const bool ok = PrimitiveBox( in, i, f.bmin, f.bmax );
 #endif
-			if (!PrimitiveBox( in, i, f.bmin, f.bmax )) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
+			if (!ok) { f.bmin = bvhvec3( 1e30f, 1e30f, 1e30f ), f.bmax = bvhvec3( -1e30f, -1e30f, -1e30f ); continue; }
 			const f4 lo = f4_load3( &f.bmin.x ), hi = f4_load3( &f.bmax.x ), c = f4_add( lo, hi );
 			part.box.Grow( lo, hi ), part.cent.Grow( c, c ), part.valid++;
 		}

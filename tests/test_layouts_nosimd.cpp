@@ -155,7 +155,8 @@ TEST( NoSimd, TLASMatchesFlattenedBVH )
 	BVH tlas, ref;
 	tlas.buildThreads = 2;
 	tlas.Build( inst.data(), n, list, 1 );
-	EXPECT_NE( std::string( tlas.LastError() ).find( "16 instance(s) left out (first: 0)" ), std::string::npos ) << tlas.LastError();
+	const std::string left = std::to_string( n - accepted ) + " instance(s) left out (first: 0)";
+	EXPECT_NE( std::string( tlas.LastError() ).find( left ), std::string::npos ) << tlas.LastError();
 	std::string why;
 	EXPECT_TRUE( tlas.Validate( &why ) ) << why;
 	EXPECT_EQ( tlas.idxCount, accepted );

@@ -262,17 +262,19 @@ TEST( TLAS, RecordBuildMatchesBinnedBuild )
 	std::vector<BLASInstance>& inst = cubes.scene.inst;
 	Scene kept;  // the scene without the rejected instances
 	std::vector<uint8_t> inTree( inst.size(), 1 );
+	uint32_t rejected = 0;
 	for (uint32_t i = 0; i < inst.size(); i++)
 	{
-		if (i % 61 == 0) { inTree[i] = 0; inst[i].transform[4] = inst[i].transform[5] = inst[i].transform[6] = 0; continue; }  // singular (instance 0 too)
+		if (i % 61 == 0) { inTree[i] = 0, rejected++; inst[i].transform[4] = inst[i].transform[5] = inst[i].transform[6] = 0; continue; }  // singular (instance 0 too)
 		AppendTransformed( tris, inst[i].transform, kept.flat );
 		for (uint32_t p = 0; p < tris.size() / 3; p++) kept.flatInst.push_back( i ), kept.flatPrim.push_back( p );
 	}
 	BVH tlas;
 	tlas.buildThreads = 1;
 	tlas.Build( inst.data(), (uint32_t)inst.size(), cubes.list, 1 );
-	EXPECT_NE( std::string( tlas.LastError() ).find( "82 instance(s) left out (first: 0)" ), std::string::npos ) << tlas.LastError();
-	ASSERT_EQ( tlas.idxCount, 5000u - 82u );
+	const std::string left = std::to_string( rejected ) + " instance(s) left out (first: 0)";
+	EXPECT_NE( std::string( tlas.LastError() ).find( left ), std::string::npos ) << tlas.LastError();
+	ASSERT_EQ( tlas.idxCount, 5000u - rejected );
 	ASSERT_TRUE( tbt::ValidBVH( tlas, &inTree, false ) );
 	BVH binned;
 	binned.c_int = 100;  // InstanceCost( 1, 1 )
