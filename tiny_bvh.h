@@ -5438,17 +5438,28 @@ static const float kMiss = std::numeric_limits<float>::infinity();
 // plane; the compare-selects below drop NaNs, which is right there (the ray runs inside the closed
 // slab). The exit distance is widened by 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal") so rounding
 // never loses a box that the triangle test would hit. Returns the entry distance or kMiss.
-// b: a box as [min x, y, z, -, max x, y, z] in R (the layout of BVH::BVHNode and BVH_Double's node).
-template <class R> TINYBVH_INLINE R BoxEntryT( const R* b, const RayQueryT<R>& q, const R tmax )
+// SlabEntry: that test on the near / far plane distances per axis. BoxEntryT: on a box as
+// [min x, y, z, -, max x, y, z] in R (the layout of BVH::BVHNode and BVH_Double's node) and a query,
+// or (the TLAS's test of a BLAS's bounds, where no query is set up) on its corners and a ray.
+template <class R> TINYBVH_INLINE R SlabEntry( R txn, R txf, R tyn, R tyf, R tzn, R tzf, const R tmax )
 {
-	const R txn = ( b[q.nx] - q.ox ) * q.rx, txf = ( b[q.nx ^ 4] - q.ox ) * q.rx;
-	const R tyn = ( b[q.ny] - q.oy ) * q.ry, tyf = ( b[q.ny ^ 4] - q.oy ) * q.ry;
-	const R tzn = ( b[q.nz] - q.oz ) * q.rz, tzf = ( b[q.nz ^ 4] - q.oz ) * q.rz;
 	R tnear = 0, tfar = Miss<R>();
 	tnear = txn > tnear ? txn : tnear, tnear = tyn > tnear ? tyn : tnear, tnear = tzn > tnear ? tzn : tnear;
 	tfar = txf < tfar ? txf : tfar, tfar = tyf < tfar ? tyf : tfar, tfar = tzf < tfar ? tzf : tfar;
 	tfar *= WidenExit( tfar );
 	return ( tnear <= tfar && tnear < tmax ) ? tnear : Miss<R>();
+}
+template <class R> TINYBVH_INLINE R BoxEntryT( const R* b, const RayQueryT<R>& q, const R tmax )
+{
+	return SlabEntry( ( b[q.nx] - q.ox ) * q.rx, ( b[q.nx ^ 4] - q.ox ) * q.rx, ( b[q.ny] - q.oy ) * q.ry,
+		( b[q.ny ^ 4] - q.oy ) * q.ry, ( b[q.nz] - q.oz ) * q.rz, ( b[q.nz ^ 4] - q.oz ) * q.rz, tmax );
+}
+template <class R, class V> TINYBVH_INLINE R BoxEntryT( const V& bmin, const V& bmax, const V& O, const V& rD, const R tmax )
+{
+	const bool sx = std::signbit( rD.x ), sy = std::signbit( rD.y ), sz = std::signbit( rD.z );
+	return SlabEntry( ( ( sx ? bmax.x : bmin.x ) - O.x ) * rD.x, ( ( sx ? bmin.x : bmax.x ) - O.x ) * rD.x,
+		( ( sy ? bmax.y : bmin.y ) - O.y ) * rD.y, ( ( sy ? bmin.y : bmax.y ) - O.y ) * rD.y,
+		( ( sz ? bmax.z : bmin.z ) - O.z ) * rD.z, ( ( sz ? bmin.z : bmax.z ) - O.z ) * rD.z, tmax );
 }
 TINYBVH_INLINE float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, const float tmax ) { return BoxEntryT( &node.aabbMin.x, q, tmax ); }
 
@@ -7407,10 +7418,17 @@ inline Ray ObjectRay( const Ray& ray, const BLASInstance& b, uint32_t i )
 	r.mask = ray.mask, r.instIdx = INST_IDX_BITS == 32 ? i : i << ( ( 32 - INST_IDX_BITS ) & 31 );
 	return r;
 }
-template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVHBase* blas, Ray& r )
+// The BLAS traced with the object ray r up to t: 0 or 1 (any hit), its steps (closest hit). The root
+// bounds (the box Update transformed) are tested first, the slab test of the BLAS's own root: a third
+// of the instances whose world box a ray enters are missed in object space (rotated instances, the
+// TLAS benchmark), and that test is cheaper than the query set-up of a BLAS traversal.
+template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVHBase* blas, Ray& r, float t )
 {
-	if (ANY_HIT) return VisitBLAS( blas, false, [&]( const auto& l ) { return l.IsOccluded( r ); } );
-	return VisitBLAS( blas, 0, [&]( const auto& l ) { return l.Intersect( r ); } );
+	return VisitBLAS( blas, 0, [&]( const auto& l ) -> int32_t {
+		const BVH& base = BaseBVH( l );
+		if (BoxEntryT( base.aabbMin, base.aabbMax, r.O, r.rD, t ) == Miss<float>()) return ANY_HIT ? 0 : 1;
+		return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r );
+	} );
 }
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 inline RayEx ObjectRay( const RayEx& ray, const BLASInstanceEx& b, uint32_t i )
@@ -7424,7 +7442,7 @@ inline RayEx ObjectRay( const RayEx& ray, const BLASInstanceEx& b, uint32_t i )
 	r.mask = ray.mask, r.instIdx = i;
 	return r;
 }
-template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVH_Double* blas, RayEx& r )
+template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVH_Double* blas, RayEx& r, double )
 {
 	return ANY_HIT ? (int32_t)blas->IsOccluded( r ) : blas->Intersect( r );
 }
@@ -7449,8 +7467,8 @@ template <bool ANY_HIT, class TLAS, class Tree, class RayT> inline int32_t Trave
 		if (!( b.mask & ray.mask )) return false;
 		RayT r = ObjectRay( ray, b, i );
 		r.hit = ANY_HIT ? ray.hit : *out, r.hit.t = t;
-		if (ANY_HIT) return TraceBLAS<true>( tlas.blasList[b.blasIdx], r ) != 0;
-		blasSteps += TraceBLAS<false>( tlas.blasList[b.blasIdx], r );
+		if (ANY_HIT) return TraceBLAS<true>( tlas.blasList[b.blasIdx], r, t ) != 0;
+		blasSteps += TraceBLAS<false>( tlas.blasList[b.blasIdx], r, t );
 		if (!( r.hit.t < t )) return false;
 		*out = r.hit, t = r.hit.t;
 		SetInstance( *out, i );  // also for custom-geometry BLASes, whose callbacks write hit themselves

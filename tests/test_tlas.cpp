@@ -358,6 +358,80 @@ TEST( TLAS, LeavesHoldOneInstance )
 #endif
 }
 
+// The TLAS tests a BLAS's root bounds in object space before it traces the BLAS: that test must
+// never drop a hit the BLAS would find. Surfaces on the bounds themselves (a cube's faces, a flat
+// quad whose box has no height), rays along the axes (0 * inf slab distances) and rays that start
+// on those planes, under transforms that are exact in float (quarter turns, power-of-two scales,
+// a mirror, integer offsets): the object-space ray is then the one this test computes, and the
+// TLAS hit must be bit for bit the BLAS's own, in every CPU layout.
+template <class Layout> void ExpectBLASHitsThroughTLAS( const std::vector<bvhvec4>& tris, const char* name )
+{
+	SCOPED_TRACE( name );
+	Layout blas;
+	blas.Build( tris.data(), (uint32_t)tris.size() / 3 );
+	BVHBase* list[1] = { &blas };
+	const float turns[2][16] = { { 0, 0, 2, 3, 0, 1, 0, -2, -0.5f, 0, 0, 5, 0, 0, 0, 1 },   // quarter turn about y, scaled
+		{ -1, 0, 0, -4, 0, 0, 0.5f, 1, 0, 2, 0, 0, 0, 0, 0, 1 } };                        // mirror, y and z swapped
+	for (const float* m : turns)
+	{
+		std::vector<BLASInstance> inst( 1 );
+		for (int k = 0; k < 16; k++) inst[0].transform[k] = m[k];
+		BVH tlas;
+		tlas.Build( inst.data(), 1, list, 1 );
+		ASSERT_STREQ( tlas.LastError(), "" );
+		const bvhvec3 lo = inst[0].aabbMin, hi = inst[0].aabbMax;
+		tbt::Rng rng( 17 );
+		size_t hits = 0;
+		for (int i = 0; i < 3000; i++)
+		{
+			// a point on a triangle (now and then on an edge), in world space, and an origin that is
+			// on the lattice of the world box's quarter planes (faces included) or straight along an axis
+			const uint32_t t = rng.Below( (uint32_t)tris.size() / 3 );
+			float u = rng.Uniform(), v = rng.Uniform() * ( 1 - u );
+			if (i % 5 == 0) v = 1 - u;
+			const bvhvec3 p = tinybvh_transform_point( bvhvec3( tris[t * 3] ) * ( 1 - u - v ) + bvhvec3( tris[t * 3 + 1] ) * u +
+				bvhvec3( tris[t * 3 + 2] ) * v, inst[0].transform );
+			bvhvec3 o;
+			for (int a = 0; a < 3; a++) o[a] = lo[a] + ( hi[a] - lo[a] ) * 0.25f * (float)( (int)rng.Below( 9 ) - 2 );
+			if (i % 2) o[rng.Below( 3 )] += rng.Below( 2 ) ? 1.5f : -1.5f;  // off the planes (the quad's box is one)
+			if (i % 3 == 0)  // along an axis, from beyond the box or from one of its planes
+			{
+				const int a = (int)rng.Below( 3 );
+				o = p, o[a] = rng.Below( 2 ) ? hi[a] + 1 : rng.Below( 2 ) ? lo[a] : lo[a] - 1;
+			}
+			bvhvec3 d = p - o;
+			if (!( tinybvh_length( d ) > 0 )) d = bvhvec3( 0, -1, 0 );
+			Ray world( o, d );
+			Ray object = world;
+			object.O = tinybvh_transform_point( world.O, inst[0].invTransform ), object.D = tinybvh_transform_vector( world.D, inst[0].invTransform );
+			object.rD = bvhvec3( 1.0f / object.D.x, 1.0f / object.D.y, 1.0f / object.D.z );
+			const bool occluded = blas.IsOccluded( object );
+			blas.Intersect( object );
+			EXPECT_EQ( tlas.IsOccluded( world ), occluded ) << "ray " << i;
+			tlas.Intersect( world );
+			EXPECT_EQ( world.hit.t, object.hit.t ) << "ray " << i;
+			if (!( object.hit.t < 1e30f )) continue;
+			hits++;
+			EXPECT_EQ( PrimOf( world ), object.hit.prim ) << "ray " << i;
+		}
+		EXPECT_GT( hits, 400u ) << "too few hits for a meaningful test";
+	}
+}
+
+TEST( TLAS, RootBoundsTestKeepsEveryBLASHit )
+{
+	const std::vector<bvhvec4> cube = CenteredCube();
+	const std::vector<bvhvec4> quad = { bvhvec4( -1, 0, -1, 0 ), bvhvec4( 1, 0, -1, 0 ), bvhvec4( 1, 0, 1, 0 ),
+		bvhvec4( -1, 0, -1, 0 ), bvhvec4( 1, 0, 1, 0 ), bvhvec4( -1, 0, 1, 0 ) };  // flat: a box without height
+	for (const auto* tris : { &cube, &quad })
+	{
+		ExpectBLASHitsThroughTLAS<BVH>( *tris, "BVH" );
+		ExpectBLASHitsThroughTLAS<BVH_SoA>( *tris, "BVH_SoA" );
+		ExpectBLASHitsThroughTLAS<BVH4_CPU>( *tris, "BVH4_CPU" );
+		ExpectBLASHitsThroughTLAS<BVH8_CPU>( *tris, "BVH8_CPU" );
+	}
+}
+
 TEST( TLAS, Masks )
 {
 	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
