@@ -1,7 +1,8 @@
 // test_tlas.cpp - TLAS / BLAS instancing ([tlas]): hits through a TLAS against the brute-force oracle
 // over one flattened list of all transformed triangles (random transforms with scale, rotation and
 // mirroring), per BLAS layout, masks, 1 / 2 / 10k instances, empty BLASes, singular transforms,
-// custom geometry under a TLAS, and BVH::IntersectSphere against a brute-force distance.
+// custom geometry under a TLAS, the TLAS's test of BLAS root bounds against each BLAS's own hits,
+// and BVH::IntersectSphere against a brute-force distance.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -386,11 +387,11 @@ template <class Layout> void ExpectBLASHitsThroughTLAS( const std::vector<bvhvec
 		{
 			// a point on a triangle (now and then on an edge), in world space, and an origin that is
 			// on the lattice of the world box's quarter planes (faces included) or straight along an axis
-			const uint32_t t = rng.Below( (uint32_t)tris.size() / 3 );
+			const uint32_t tri = rng.Below( (uint32_t)tris.size() / 3 );
 			float u = rng.Uniform(), v = rng.Uniform() * ( 1 - u );
 			if (i % 5 == 0) v = 1 - u;
-			const bvhvec3 p = tinybvh_transform_point( bvhvec3( tris[t * 3] ) * ( 1 - u - v ) + bvhvec3( tris[t * 3 + 1] ) * u +
-				bvhvec3( tris[t * 3 + 2] ) * v, inst[0].transform );
+			const bvhvec3 p = tinybvh_transform_point( bvhvec3( tris[tri * 3] ) * ( 1 - u - v ) + bvhvec3( tris[tri * 3 + 1] ) * u +
+				bvhvec3( tris[tri * 3 + 2] ) * v, inst[0].transform );
 			bvhvec3 o;
 			for (int a = 0; a < 3; a++) o[a] = lo[a] + ( hi[a] - lo[a] ) * 0.25f * (float)( (int)rng.Below( 9 ) - 2 );
 			if (i % 2) o[rng.Below( 3 )] += rng.Below( 2 ) ? 1.5f : -1.5f;  // off the planes (the quad's box is one)
