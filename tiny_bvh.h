@@ -1003,11 +1003,12 @@ namespace detail {
 /// boxes with a few W-wide instructions; children hit are visited nearest first (sorted by entry
 /// distance). Leaves are inlined into their parent as references to blocks of 4 triangles in SoA
 /// form, tested at once with a float Moeller-Trumbore test.
-/// Robustness: a triangle that the float test misses by less than its rounding error is decided by
-/// the watertight test of BVH / MBVH on the input vertices, so rays through shared edges and
-/// vertices never slip through (tests/test_wide.cpp: every ray agrees with the BVH on hit, miss and
-/// occlusion). This reads bvh.verts: like the BVH's, the vertices stay borrowed for traversal. The
-/// float t differs from the BVH's in the last bits.
+/// Robustness: a triangle that the float test hits or misses within its rounding error of an edge is
+/// decided by the watertight test of BVH / MBVH on the input vertices, so rays through shared edges
+/// and vertices never slip through, and rays at open edges hit or miss as in the BVH
+/// (tests/test_wide.cpp: every ray agrees with the BVH on hit, miss and occlusion). This reads
+/// bvh.verts: like the BVH's, the vertices stay borrowed for traversal. The float t differs from
+/// the BVH's in the last bits.
 /// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
 /// otherwise the same loop runs on plain C++ arrays (slower, same results).
 ///
@@ -6707,8 +6708,8 @@ template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::N
 	return O::LessEq( tn, tf );
 }
 
-// The band outside a triangle's edges in which the float test of IntersectLanes does not decide
-// (see there): kEdgeBand of the determinant, or kEdgeError times the magnitude bound of the
+// The band on both sides of a triangle's edges in which the float test of IntersectLanes does not
+// decide (see there): kEdgeBand of the determinant, or kEdgeError times the magnitude bound of the
 // barycentric products where that is larger. The products' rounding error is a few float epsilons
 // (2^-24) times that bound, dominated by the rounding of O - v0 when the origin is far from the
 // triangle (then the band widens with the distance). Measured before the band: float
@@ -6722,11 +6723,13 @@ static const float kEdgeBand = 1.0f / 65536, kEdgeError = 1.0f / 262144;  // 2^-
 // undivided values, with the sign of the determinant folded in, so the division is paid only when
 // a lane is hit. O: WideOps<4> for one block, WideOps<8> for two consecutive blocks at once (lanes
 // 4-7: the next block); load( row of b ) gives that row for O's lanes.
-// Rounding can put a ray through a shared edge outside both of its triangles (a crack). So a lane
-// that misses only by less than the rounding band (kEdgeBand) goes to 'nearEdge', and the caller
-// decides it with the watertight test of the BVH (RetestLane): a ray through an edge or a vertex
-// then hits one of its triangles, as in BVH::Intersect. Cost, measured: BVH4_CPU and BVH8_CPU 1-10%
-// slower, mostly 4-7% (the band's bound; an interleaved A/B on samurai_monastry and bunny).
+// Rounding can put a ray through a shared edge outside both of its triangles (a crack), or just
+// inside an open edge that the watertight test puts it outside of. So a lane within the rounding
+// band (kEdgeBand) of an edge, on either side, goes to 'nearEdge', and the caller decides it with
+// the watertight test of the BVH (RetestLane): a ray through an edge or a vertex then hits what it
+// hits in BVH::Intersect. Cost, measured: BVH4_CPU and BVH8_CPU 1-10% slower, mostly 4-7% (the
+// band's bound; an interleaved A/B on samurai_monastry and bunny); the inner side of the band
+// another 1% (+0.3-0.5% instructions).
 template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, Load load, const typename O::V* o4,
 	const typename O::V* d4, float tmax, float* t, float* u, float* v, uint32_t& nearEdge )
 {
@@ -6753,7 +6756,7 @@ template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const Wid
 		O::Less( zero, tt ) & O::Less( tt, O::Mul( O::Set( tmax ), adet ) );
 	nearEdge = 0;
 	if (!loose) return 0;
-	uint32_t mask = loose & O::LessEq( zero, uu ) & O::LessEq( zero, vv ) & O::LessEq( zero, ww );
+	uint32_t mask = loose & O::LessEq( band, uu ) & O::LessEq( band, vv ) & O::LessEq( band, ww );
 	nearEdge = loose & ~mask;
 	if (!mask) return 0;
 	const V inv = O::Div( O::Set( 1 ), adet ), ht = O::Mul( tt, inv );

@@ -496,6 +496,76 @@ TEST( Wide, RaysThroughSharedEdgesAndVerticesNeverMiss )
 	}
 }
 
+// Rays at the open edges of a curved patch (its boundary, where no neighbour catches a ray the
+// test rounds away) and at its inner edges and vertices, from near and far: hit or miss, occlusion
+// and t must be the BVH's, whose watertight test decides those rays. Lanes that the float test
+// passes within the rounding band inside an edge are decided by the watertight test too.
+TEST( Wide, RaysAtOpenEdgesAgreeWithBVH )
+{
+	const int n = 6;  // n x n quads, two triangles each, over a height field
+	auto at = [&]( int i, int j ) {
+		const float x = (float)i / n * 2 - 1, y = (float)j / n * 2 - 1;
+		return std::array<float, 3>{ x, y, 0.3f * std::sin( 2 * x ) * std::cos( 3 * y ) };
+	};
+	std::vector<float> f4;
+	auto put = [&]( const std::array<float, 3>& v ) { f4.insert( f4.end(), { v[0], v[1], v[2], 0.0f } ); };
+	for (int j = 0; j < n; j++) for (int i = 0; i < n; i++)
+		put( at( i, j ) ), put( at( i + 1, j ) ), put( at( i + 1, j + 1 ) ), put( at( i, j ) ), put( at( i + 1, j + 1 ) ), put( at( i, j + 1 ) );
+	const uint32_t triCount = (uint32_t)( f4.size() / 12 );
+	WideSet s;
+	s.b8.Build( (const bvhvec4*)f4.data(), triCount );
+	ASSERT_TRUE( s.Convert() );
+	tbt::Rng rng( 23 );
+	std::vector<std::array<float, 3>> targets;  // points on every edge, edge ends included
+	for (uint32_t t = 0; t < triCount; t++) for (int e = 0; e < 3; e++)
+	{
+		const float* a = &f4[( t * 3 + e ) * 4];
+		const float* b = &f4[( t * 3 + ( e + 1 ) % 3 ) * 4];
+		for (int k = 0; k < 8; k++)
+		{
+			const float w = k == 0 ? 0.0f : rng.Uniform();
+			targets.push_back( { a[0] + ( b[0] - a[0] ) * w, a[1] + ( b[1] - a[1] ) * w, a[2] + ( b[2] - a[2] ) * w } );
+		}
+	}
+	for (const float dist : { 3.0f, 300.0f, 30000.0f })
+	{
+		std::vector<tbt::ORay> rays;
+		for (const auto& tg : targets)
+		{
+			// from above or below the patch, at a slant, straight at the target
+			float d[3];
+			tbt::RandomUnit( rng, d );
+			if (std::fabs( d[2] ) < 0.3f) d[2] = d[2] < 0 ? -0.3f : 0.3f;
+			const float o[3] = { tg[0] + d[0] * dist, tg[1] + d[1] * dist, tg[2] + d[2] * dist };
+			rays.push_back( tbt::MakeORay( o[0], o[1], o[2], tg[0] - o[0], tg[1] - o[1], tg[2] - o[2] ) );
+		}
+		const std::vector<tbt::LibHit> ref = tbt::TraceClosest( s.b8.bvh, rays );
+		const std::vector<tbt::LibHit> got4 = tbt::TraceClosest( s.b4, rays ), got8 = tbt::TraceClosest( s.b8, rays );
+		const std::vector<float> occT( rays.size(), 2 * dist + 2 );
+		const std::vector<uint8_t> occRef = tbt::TraceOccluded( s.b8.bvh, rays, occT );
+		const std::vector<uint8_t> occ4 = tbt::TraceOccluded( s.b4, rays, occT ), occ8 = tbt::TraceOccluded( s.b8, rays, occT );
+		size_t refHits = 0, bad4 = 0, bad8 = 0;
+		std::string first;
+		const double tol = 1e-5 * ( dist + 1 );
+		auto same = [&]( const tbt::LibHit& g, const tbt::LibHit& r, uint8_t occ, uint8_t occR ) {
+			return g.hit == r.hit && occ == occR && ( !r.hit || std::fabs( (double)g.t - r.t ) <= tol );
+		};
+		for (size_t i = 0; i < rays.size(); i++)
+		{
+			refHits += ref[i].hit ? 1 : 0;
+			const bool ok4 = same( got4[i], ref[i], occ4[i], occRef[i] ), ok8 = same( got8[i], ref[i], occ8[i], occRef[i] );
+			bad4 += ok4 ? 0 : 1, bad8 += ok8 ? 0 : 1;
+			if (( !ok4 || !ok8 ) && first.empty())
+				first = "ray " + std::to_string( i ) + ": BVH " + ( ref[i].hit ? std::to_string( ref[i].t ) : "miss" ) + ", BVH4_CPU " +
+					( got4[i].hit ? std::to_string( got4[i].t ) : "miss" ) + ", BVH8_CPU " + ( got8[i].hit ? std::to_string( got8[i].t ) : "miss" );
+		}
+		EXPECT_GT( refHits, rays.size() / 2 ) << "distance " << dist << ": too few hits for a meaningful test";
+		EXPECT_EQ( bad4, 0u ) << "distance " << dist << ": BVH4_CPU differs from the BVH on " << bad4 << " of " << rays.size() << "; " << first;
+		EXPECT_EQ( bad8, 0u ) << "distance " << dist << ": BVH8_CPU differs from the BVH on " << bad8 << " of " << rays.size() << "; " << first;
+		printf( "  distance %8.0f: %zu rays at edges (%zu hits), BVH4_CPU differs on %zu, BVH8_CPU on %zu\n", dist, rays.size(), refHits, bad4, bad8 );
+	}
+}
+
 // ---- small scenes: empty lanes, padded blocks, single leaves -------------------------------------------
 
 TEST( Wide, TinyScenesNeverGiveFalseOrDuplicateHits )
