@@ -5380,7 +5380,7 @@ template <class R> struct RayQueryT
 struct RayQuery : RayQueryT<float>
 {
 #if TINYBVH_SSE
-	__m128 o4[3], r4[3], sign4[3];  // BoxPair: origin and reciprocal per axis; sign masks of rD
+	__m128 o4[3], r4[3];  // BoxPair: origin and reciprocal per axis
 #endif
 };
 
@@ -5395,12 +5395,14 @@ constexpr float WidenExit( float ) { return 1.0000004f; }
 constexpr double WidenExit( double ) { return 1.000000000000001; }
 
 // False for rays that must miss: NaN/inf origin or direction, zero direction. V: bvhvec3 or bvhdbl3.
-template <class R, class V> TINYBVH_INLINE bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
+// TRIANGLES false: only what the box tests read (a TLAS tests no triangles).
+template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
 {
 	if (!Finite3( O ) || !Finite3( D ) || ( D.x == 0 && D.y == 0 && D.z == 0 )) return false;
 	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
 	// Near slab by the sign bit, so -0.0 behaves as a negative direction.
 	q.nx = std::signbit( rD.x ) ? 4 : 0, q.ny = std::signbit( rD.y ) ? 5 : 1, q.nz = std::signbit( rD.z ) ? 6 : 2;
+	if (!TRIANGLES) return true;
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
 	const R ax = std::fabs( D.x ), ay = std::fabs( D.y ), az = std::fabs( D.z );
 	q.kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
@@ -5411,9 +5413,9 @@ template <class R, class V> TINYBVH_INLINE bool SetupQueryT( const V& O, const V
 	return true;
 }
 
-TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
+template <bool TRIANGLES = true> TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
 {
-	if (!SetupQueryT<float>( ray.O, ray.D, ray.rD, q )) return false;
+	if (!SetupQueryT<float, bvhvec3, TRIANGLES>( ray.O, ray.D, ray.rD, q )) return false;
 #if TINYBVH_SSE
 	for (int a = 0; a < 3; a++)
 	{
@@ -5421,7 +5423,6 @@ TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
 		// (see BoxPair), so one running max yields both the entries and the exits.
 		const float r = ray.rD[a], rf = -r * 1.0000006f;
 		q.o4[a] = _mm_set1_ps( ray.O[a] ), q.r4[a] = _mm_setr_ps( r, rf, r, rf );
-		q.sign4[a] = _mm_castsi128_ps( _mm_set1_epi32( std::signbit( r ) ? -1 : 0 ) );
 	}
 #endif
 	return true;
@@ -5429,7 +5430,10 @@ TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
 template <class RayT> struct QueryFor { typedef RayQuery type; };  // the query of each ray type
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 template <> struct QueryFor<RayEx> { typedef RayQueryT<double> type; };
-inline bool SetupQuery( const RayEx& ray, RayQueryT<double>& q ) { return SetupQueryT<double>( ray.O, ray.D, ray.rD, q ); }
+template <bool TRIANGLES = true> inline bool SetupQuery( const RayEx& ray, RayQueryT<double>& q )
+{
+	return SetupQueryT<double, bvhdbl3, TRIANGLES>( ray.O, ray.D, ray.rD, q );
+}
 #endif
 
 static const float kMiss = std::numeric_limits<float>::infinity();
@@ -5467,7 +5471,7 @@ TINYBVH_INLINE float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, cons
 // The octant of a ray: bit a is set where rD[a] is negative (-0.0 included). Loops over the pair
 // layouts are instantiated per octant (WithOctant below), so which plane of a slab is near becomes a
 // lane order fixed at compile time instead of a select per node and axis (measured: BVH::Intersect
-// 8-11% faster on bunny and samurai_monastry). kAnyOctant: the signs are read at run time (q.sign4).
+// 8-11% faster on bunny and samurai_monastry). kAnyOctant: the signs are read at run time (q.r4).
 constexpr uint32_t kAnyOctant = 8;
 
 #if TINYBVH_SSE
@@ -5483,6 +5487,22 @@ TINYBVH_INLINE __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 #else
 	return _mm_or_ps( _mm_andnot_ps( mask, a ), _mm_and_ps( mask, b ) );
 #endif
+}
+
+// The corner form of BoxEntryT (float) with the three axes in one vector: the same slab distances
+// and the same NaN rule (_mm_max_ps / _mm_min_ps return their second operand on NaN), so the same
+// answer in half the instructions (callgrind).
+TINYBVH_INLINE float BoxEntryT( const bvhvec3& bmin, const bvhvec3& bmax, const bvhvec3& O, const bvhvec3& rD, const float tmax )
+{
+	const __m128 o = _mm_setr_ps( O.x, O.y, O.z, 0 ), r = _mm_setr_ps( rD.x, rD.y, rD.z, 0 );
+	const __m128 lo = _mm_mul_ps( _mm_sub_ps( _mm_setr_ps( bmin.x, bmin.y, bmin.z, 0 ), o ), r );
+	const __m128 hi = _mm_mul_ps( _mm_sub_ps( _mm_setr_ps( bmax.x, bmax.y, bmax.z, 0 ), o ), r );
+	const __m128 negative = _mm_castsi128_ps( _mm_srai_epi32( _mm_castps_si128( r ), 31 ) );  // -0.0 too
+	const __m128 n = _mm_max_ps( SelectSSE( lo, hi, negative ), _mm_setzero_ps() );
+	const __m128 f = _mm_min_ps( SelectSSE( hi, lo, negative ), _mm_set1_ps( Miss<float>() ) );
+	const float tnear = _mm_cvtss_f32( _mm_max_ps( _mm_max_ps( n, _mm_shuffle_ps( n, n, 1 ) ), _mm_shuffle_ps( n, n, 2 ) ) );
+	const float tfar = _mm_cvtss_f32( _mm_min_ps( _mm_min_ps( f, _mm_shuffle_ps( f, f, 1 ) ), _mm_shuffle_ps( f, f, 2 ) ) ) * WidenExit( 0.0f );
+	return ( tnear <= tfar && tnear < tmax ) ? tnear : Miss<float>();
 }
 
 // The test on per-axis vectors whose lanes are already [near 1, far 1, near 2, far 2].
@@ -5502,8 +5522,12 @@ TINYBVH_INLINE int BoxPairNearFar( const __m128 axis[3], const RayQuery& q, cons
 template <uint32_t OCT, int A> TINYBVH_INLINE __m128 NearFar( const __m128 v, const RayQuery& q )
 {
 	const __m128 swapped = _mm_shuffle_ps( v, v, _MM_SHUFFLE( 2, 3, 0, 1 ) );
-	if constexpr (OCT == kAnyOctant) return SelectSSE( v, swapped, q.sign4[A] );
-	else return ( OCT >> A ) & 1 ? swapped : v;
+	if constexpr (OCT < kAnyOctant) return ( OCT >> A ) & 1 ? swapped : v;
+	else
+	{
+		const __m128 r = _mm_shuffle_ps( q.r4[A], q.r4[A], 0 );  // rD[A]: its sign bit as a lane mask
+		return SelectSSE( v, swapped, _mm_castsi128_ps( _mm_srai_epi32( _mm_castps_si128( r ), 31 ) ) );
+	}
 }
 
 // On per-axis vectors [min1, max1, min2, max2]: BVH_SoA stores its nodes in this form.
@@ -7344,8 +7368,8 @@ template <class T> inline bool AllFinite( const T* v, int n )
 }
 
 // 4x4 inverse by cofactors, in double. Only affine matrices (last row 0 0 0 1) are accepted: the
-// traversal moves rays with tinybvh_transform_point / _vector. False when singular (|det| tiny
-// against the scale of the 3x3 part) or when anything is not finite.
+// traversal moves rays as affine maps (ObjectRay). False when singular (|det| tiny against the
+// scale of the 3x3 part) or when anything is not finite.
 template <class T> inline bool InvertAffine( const T* m, T* inv )
 {
 	if (!AllFinite( m, 12 ) || m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1) return false;
@@ -7411,16 +7435,54 @@ inline void SetInstance( Intersection& hit, uint32_t inst )
 #endif
 }
 
-// The ray in an instance's object space: O and D through invTransform, D not renormalised (so t is
-// the world t), rD recomputed. Float (BLASInstance) and double (BLASInstanceEx).
+// The ray in an instance's object space: O and D through invTransform (affine: Update accepts no
+// other), D not renormalised (so t is the world t), rD recomputed. Float (BLASInstance) and double
+// (BLASInstanceEx). With SSE the lanes are the matrix columns: the products and sums of the scalar
+// form in its order, 3 divisions in one (callgrind: half the instructions of the scalar form).
 inline Ray ObjectRay( const Ray& ray, const BLASInstance& b, uint32_t i )
 {
 	Ray r;
-	r.O = tinybvh_transform_point( ray.O, b.invTransform ), r.D = tinybvh_transform_vector( ray.D, b.invTransform );
+	const float* m = b.invTransform.cell;
+#if TINYBVH_SSE
+	__m128 c0 = _mm_loadu_ps( m ), c1 = _mm_loadu_ps( m + 4 ), c2 = _mm_loadu_ps( m + 8 ), c3 = _mm_setzero_ps();
+	_MM_TRANSPOSE4_PS( c0, c1, c2, c3 );  // columns; c3 is the translation
+	auto rotate = [&]( const bvhvec3& v ) {
+		return _mm_add_ps( _mm_add_ps( _mm_mul_ps( c0, _mm_set1_ps( v.x ) ), _mm_mul_ps( c1, _mm_set1_ps( v.y ) ) ), _mm_mul_ps( c2, _mm_set1_ps( v.z ) ) );
+	};
+	const __m128 d = rotate( ray.D );
+	alignas( 16 ) float o4[4], d4[4], r4[4];
+	_mm_store_ps( o4, _mm_add_ps( rotate( ray.O ), c3 ) ), _mm_store_ps( d4, d ), _mm_store_ps( r4, _mm_div_ps( _mm_set1_ps( 1 ), d ) );
+	r.O = bvhvec3( o4[0], o4[1], o4[2] ), r.D = bvhvec3( d4[0], d4[1], d4[2] ), r.rD = bvhvec3( r4[0], r4[1], r4[2] );
+#else
+	const bvhvec3 &o = ray.O, &d = ray.D;
+	r.O = bvhvec3( m[0] * o.x + m[1] * o.y + m[2] * o.z + m[3], m[4] * o.x + m[5] * o.y + m[6] * o.z + m[7], m[8] * o.x + m[9] * o.y + m[10] * o.z + m[11] );
+	r.D = bvhvec3( m[0] * d.x + m[1] * d.y + m[2] * d.z, m[4] * d.x + m[5] * d.y + m[6] * d.z, m[8] * d.x + m[9] * d.y + m[10] * d.z );
 	r.rD = bvhvec3( 1.0f / r.D.x, 1.0f / r.D.y, 1.0f / r.D.z );
+#endif
 	r.mask = ray.mask, r.instIdx = INST_IDX_BITS == 32 ? i : i << ( ( 32 - INST_IDX_BITS ) & 31 );
 	return r;
 }
+
+// A BLAS entered from the TLAS after its root bounds passed (TraceBLAS): a BVH of triangles skips
+// its own root test, which is that same test again (only a cull: the child and triangle tests
+// decide every hit); its traversal is inlined here rather than called through BVH::Intersect.
+// Other layouts, custom geometry and a TLAS used as a BLAS go through their Intersect / IsOccluded.
+// (callgrind, 64 bunny instances: 3.7% fewer instructions per TLAS ray over BVH BLASes.)
+template <class Tree> struct EnteredTree : Tree
+{
+	template <class Q, class R> TINYBVH_INLINE bool Root( const Q&, R, typename Tree::Ref& r ) const { r = 0; return true; }
+};
+template <bool ANY_HIT, class L> TINYBVH_INLINE int32_t EnterBLAS( const L& l, Ray& r ) { return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r ); }
+template <bool ANY_HIT> inline int32_t EnterBLAS( const BVH& l, Ray& r )
+{
+	if (l.customGetAABB || l.isTLAS()) return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r );
+	const IndexedFetch fetch{ { l.verts, l.vertIdx }, l.primIdx };
+	return WithOctant( r.rD, [&]( auto oct ) -> int32_t {
+		const EnteredTree<BVHTreeT<oct.value>> tree{ { { l.bvhNode, l.primIdx } } };
+		return ANY_HIT ? (int32_t)AnyHit( l, fetch, tree, r ) : ClosestHit( l, fetch, tree, r );
+	} );
+}
+
 // The BLAS traced with the object ray r up to t: 0 or 1 (any hit), its steps (closest hit). The root
 // bounds (the box Update transformed) are tested first, the slab test of the BLAS's own root: a third
 // of the instances whose world box a ray enters are missed in object space (rotated instances, the
@@ -7430,7 +7492,7 @@ template <bool ANY_HIT> TINYBVH_INLINE int32_t TraceBLAS( const BVHBase* blas, R
 	return VisitBLAS( blas, 0, [&]( const auto& l ) -> int32_t {
 		const BVH& base = BaseBVH( l );
 		if (BoxEntryT( base.aabbMin, base.aabbMax, r.O, r.rD, t ) == Miss<float>()) return ANY_HIT ? 0 : 1;
-		return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r );
+		return EnterBLAS<ANY_HIT>( l, r );
 	} );
 }
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
@@ -7460,7 +7522,7 @@ template <bool ANY_HIT, class TLAS, class Tree, class RayT> inline int32_t Trave
 	typedef decltype( ray.hit.t ) R;
 	found = false;
 	typename QueryFor<RayT>::type q;
-	if (!tlas.bvhNode || tlas.idxCount == 0 || !SetupQuery( ray, q )) return 0;
+	if (!tlas.bvhNode || tlas.idxCount == 0 || !SetupQuery<false>( ray, q )) return 0;
 	R tmax = ray.hit.t;
 	int32_t blasSteps = 0;
 	const uint32_t* primIdx = tlas.primIdx;
