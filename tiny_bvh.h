@@ -5491,7 +5491,7 @@ TINYBVH_INLINE __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 
 // The corner form of BoxEntryT (float) with the three axes in one vector: the same slab distances
 // and the same NaN rule (_mm_max_ps / _mm_min_ps return their second operand on NaN), so the same
-// answer in half the instructions (callgrind).
+// answer in a third fewer instructions (callgrind, the TLAS's root-bounds test).
 TINYBVH_INLINE float BoxEntryT( const bvhvec3& bmin, const bvhvec3& bmax, const bvhvec3& O, const bvhvec3& rD, const float tmax )
 {
 	const __m128 o = _mm_setr_ps( O.x, O.y, O.z, 0 ), r = _mm_setr_ps( rD.x, rD.y, rD.z, 0 );
@@ -7438,7 +7438,7 @@ inline void SetInstance( Intersection& hit, uint32_t inst )
 // The ray in an instance's object space: O and D through invTransform (affine: Update accepts no
 // other), D not renormalised (so t is the world t), rD recomputed. Float (BLASInstance) and double
 // (BLASInstanceEx). With SSE the lanes are the matrix columns: the products and sums of the scalar
-// form in its order, 3 divisions in one (callgrind: half the instructions of the scalar form).
+// form in its order, 3 divisions in one (callgrind: 1% fewer instructions per TLAS ray).
 inline Ray ObjectRay( const Ray& ray, const BLASInstance& b, uint32_t i )
 {
 	Ray r;
@@ -7467,7 +7467,7 @@ inline Ray ObjectRay( const Ray& ray, const BLASInstance& b, uint32_t i )
 // its own root test, which is that same test again (only a cull: the child and triangle tests
 // decide every hit); its traversal is inlined here rather than called through BVH::Intersect.
 // Other layouts, custom geometry and a TLAS used as a BLAS go through their Intersect / IsOccluded.
-// (callgrind, 64 bunny instances: 3.7% fewer instructions per TLAS ray over BVH BLASes.)
+// (callgrind, 64 bunny instances: 4% fewer instructions per TLAS ray over BVH BLASes.)
 template <class Tree> struct EnteredTree : Tree
 {
 	template <class Q, class R> TINYBVH_INLINE bool Root( const Q&, R, typename Tree::Ref& r ) const { r = 0; return true; }
