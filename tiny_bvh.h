@@ -1414,6 +1414,7 @@ private:
 #include <condition_variable>
 #include <algorithm>
 #include <limits>
+#include <type_traits>
 
 #if !defined( TINYBVH_NO_SIMD ) && ( defined( __SSE2__ ) || defined( _M_X64 ) || ( defined( _M_IX86_FP ) && _M_IX86_FP >= 2 ) )
 #define TINYBVH_SSE 1
@@ -5388,21 +5389,32 @@ inline bool Finite3( const bvhvec3& v ) { return std::isfinite( v.x ) && std::is
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 inline bool Finite3( const bvhdbl3& v ) { return std::isfinite( v.x ) && std::isfinite( v.y ) && std::isfinite( v.z ); }
 #endif
-template <class V> inline auto Axis( const V& v, uint32_t a ) -> decltype( v.x ) { return a == 0 ? v.x : a == 1 ? v.y : v.z; }
+template <class V> inline auto Axis( const V& v, uint32_t a ) -> decltype( v.x ) { return ( &v.x )[a]; }  // x, y, z are adjacent
 template <class R> constexpr R Miss() { return std::numeric_limits<R>::infinity(); }
 // Factor that widens slab exits by at least 2 gamma(3) of the precision (see BoxEntryT).
 constexpr float WidenExit( float ) { return 1.0000004f; }
 constexpr double WidenExit( double ) { return 1.000000000000001; }
 
 // False for rays that must miss: NaN/inf origin or direction, zero direction. V: bvhvec3 or bvhdbl3.
-// TRIANGLES false: only what the box tests read (a TLAS tests no triangles).
-template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
+template <class V> TINYBVH_INLINE bool ValidRay( const V& O, const V& D )
 {
-	if (!Finite3( O ) || !Finite3( D ) || ( D.x == 0 && D.y == 0 && D.z == 0 )) return false;
+	return Finite3( O ) && Finite3( D ) && !( D.x == 0 && D.y == 0 && D.z == 0 );
+}
+
+// The octant of a direction: bit a set where rD[a] has its sign bit set (-0.0 included).
+template <class V> TINYBVH_INLINE uint32_t OctantOf( const V& rD )
+{
+	return ( std::signbit( rD.x ) ? 1u : 0u ) | ( std::signbit( rD.y ) ? 2u : 0u ) | ( std::signbit( rD.z ) ? 4u : 0u );
+}
+
+// The per-ray constants of a valid ray (ValidRay); octant: OctantOf( rD ). TRIANGLES false: only
+// what the box tests read (a TLAS tests no triangles).
+template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE void FillQueryT( const V& O, const V& D, const V& rD, uint32_t octant, RayQueryT<R>& q )
+{
 	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
-	// Near slab by the sign bit, so -0.0 behaves as a negative direction.
-	q.nx = std::signbit( rD.x ) ? 4 : 0, q.ny = std::signbit( rD.y ) ? 5 : 1, q.nz = std::signbit( rD.z ) ? 6 : 2;
-	if (!TRIANGLES) return true;
+	// Near slab by the sign bit (-0.0 behaves as a negative direction): min at 0..2, max at 4..6.
+	q.nx = ( octant & 1 ) << 2, q.ny = 1 + ( ( octant & 2 ) << 1 ), q.nz = 2 + ( octant & 4 );
+	if (!TRIANGLES) return;
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
 	const R ax = std::fabs( D.x ), ay = std::fabs( D.y ), az = std::fabs( D.z );
 	q.kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
@@ -5410,22 +5422,47 @@ template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE bool SetupQuer
 	if (Axis( D, q.kz ) < 0) std::swap( q.kx, q.ky );  // keep the winding, as the paper does
 	q.sz = Axis( rD, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
 	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
+}
+
+template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
+{
+	if (!ValidRay( O, D )) return false;
+	FillQueryT<R, V, TRIANGLES>( O, D, rD, OctantOf( rD ), q );
 	return true;
+}
+
+// OctantOf( ray.rD ); with SSE one movemask (rD is followed by the hit record: the load stays in the Ray).
+TINYBVH_INLINE uint32_t RayOctant( const Ray& ray )
+{
+#if TINYBVH_SSE
+	return (uint32_t)_mm_movemask_ps( _mm_loadu_ps( &ray.rD.x ) ) & 7;
+#else
+	return OctantOf( ray.rD );
+#endif
 }
 
 template <bool TRIANGLES = true> TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
 {
-	if (!SetupQueryT<float, bvhvec3, TRIANGLES>( ray.O, ray.D, ray.rD, q )) return false;
 #if TINYBVH_SSE
-	for (int a = 0; a < 3; a++)
-	{
-		// Lanes hold [near 1, far 1, near 2, far 2] of a child pair; far lanes are negated and widened
-		// (see BoxPair), so one running max yields both the entries and the exits.
-		const float r = ray.rD[a], rf = -r * 1.0000006f;
-		q.o4[a] = _mm_set1_ps( ray.O[a] ), q.r4[a] = _mm_setr_ps( r, rf, r, rf );
-	}
-#endif
+	// ValidRay on the bits, three axes at once: lane 3 is the 4 bytes that follow each vector in the
+	// Ray (mask, instIdx, hit), so the loads stay inside it; it is read and ignored. Non-finite: all
+	// exponent bits set; zero: no magnitude bit set.
+	const __m128i o = _mm_loadu_si128( (const __m128i*)&ray.O.x ), d = _mm_loadu_si128( (const __m128i*)&ray.D.x );
+	const __m128i e = _mm_set1_epi32( 0x7f800000 ), m = _mm_set1_epi32( 0x7fffffff );
+	const __m128i nonFinite = _mm_or_si128( _mm_cmpeq_epi32( _mm_and_si128( o, e ), e ), _mm_cmpeq_epi32( _mm_and_si128( d, e ), e ) );
+	const __m128i zero = _mm_cmpeq_epi32( _mm_and_si128( d, m ), _mm_setzero_si128() );
+	if (( _mm_movemask_ps( _mm_castsi128_ps( nonFinite ) ) & 7 ) != 0 || ( _mm_movemask_ps( _mm_castsi128_ps( zero ) ) & 7 ) == 7) return false;
+	const __m128 O = _mm_castsi128_ps( o ), rD = _mm_loadu_ps( &ray.rD.x ), farSign = _mm_setr_ps( 1, -1.0000006f, 1, -1.0000006f );
+	FillQueryT<float, bvhvec3, TRIANGLES>( ray.O, ray.D, ray.rD, (uint32_t)_mm_movemask_ps( rD ) & 7, q );  // RayOctant
+	// Lanes hold [near 1, far 1, near 2, far 2] of a child pair; far lanes are negated and widened
+	// (see BoxPair), so one running max yields both the entries and the exits.
+	q.o4[0] = _mm_shuffle_ps( O, O, 0x00 ), q.r4[0] = _mm_mul_ps( _mm_shuffle_ps( rD, rD, 0x00 ), farSign );
+	q.o4[1] = _mm_shuffle_ps( O, O, 0x55 ), q.r4[1] = _mm_mul_ps( _mm_shuffle_ps( rD, rD, 0x55 ), farSign );
+	q.o4[2] = _mm_shuffle_ps( O, O, 0xaa ), q.r4[2] = _mm_mul_ps( _mm_shuffle_ps( rD, rD, 0xaa ), farSign );
 	return true;
+#else
+	return SetupQueryT<float, bvhvec3, TRIANGLES>( ray.O, ray.D, ray.rD, q );
+#endif
 }
 template <class RayT> struct QueryFor { typedef RayQuery type; };  // the query of each ray type
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
@@ -5488,6 +5525,8 @@ TINYBVH_INLINE __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 	return _mm_or_ps( _mm_andnot_ps( mask, a ), _mm_and_ps( mask, b ) );
 #endif
 }
+// All ones in the lanes whose sign bit is set (-0.0 and negative NaN too): a mask for SelectSSE.
+TINYBVH_INLINE __m128 SignMaskSSE( __m128 x ) { return _mm_castsi128_ps( _mm_srai_epi32( _mm_castps_si128( x ), 31 ) ); }
 
 // The corner form of BoxEntryT (float) with the three axes in one vector: the same slab distances
 // and the same NaN rule (_mm_max_ps / _mm_min_ps return their second operand on NaN), so the same
@@ -5497,7 +5536,7 @@ TINYBVH_INLINE float BoxEntryT( const bvhvec3& bmin, const bvhvec3& bmax, const 
 	const __m128 o = _mm_setr_ps( O.x, O.y, O.z, 0 ), r = _mm_setr_ps( rD.x, rD.y, rD.z, 0 );
 	const __m128 lo = _mm_mul_ps( _mm_sub_ps( _mm_setr_ps( bmin.x, bmin.y, bmin.z, 0 ), o ), r );
 	const __m128 hi = _mm_mul_ps( _mm_sub_ps( _mm_setr_ps( bmax.x, bmax.y, bmax.z, 0 ), o ), r );
-	const __m128 negative = _mm_castsi128_ps( _mm_srai_epi32( _mm_castps_si128( r ), 31 ) );  // -0.0 too
+	const __m128 negative = SignMaskSSE( r );
 	const __m128 n = _mm_max_ps( SelectSSE( lo, hi, negative ), _mm_setzero_ps() );
 	const __m128 f = _mm_min_ps( SelectSSE( hi, lo, negative ), _mm_set1_ps( Miss<float>() ) );
 	const float tnear = _mm_cvtss_f32( _mm_max_ps( _mm_max_ps( n, _mm_shuffle_ps( n, n, 1 ) ), _mm_shuffle_ps( n, n, 2 ) ) );
@@ -5525,8 +5564,8 @@ template <uint32_t OCT, int A> TINYBVH_INLINE __m128 NearFar( const __m128 v, co
 	if constexpr (OCT < kAnyOctant) return ( OCT >> A ) & 1 ? swapped : v;
 	else
 	{
-		const __m128 r = _mm_shuffle_ps( q.r4[A], q.r4[A], 0 );  // rD[A]: its sign bit as a lane mask
-		return SelectSSE( v, swapped, _mm_castsi128_ps( _mm_srai_epi32( _mm_castps_si128( r ), 31 ) ) );
+		const __m128 r = _mm_shuffle_ps( q.r4[A], q.r4[A], 0 );  // rD[A] in every lane
+		return SelectSSE( v, swapped, SignMaskSSE( r ) );
 	}
 }
 
@@ -5554,13 +5593,13 @@ template <uint32_t OCT> TINYBVH_INLINE int BoxPair( const BVH::BVHNode* pair, co
 }
 #endif
 
-// Calls f( std::integral_constant<uint32_t, OCT>() ) with the octant of direction rD (see
+// Calls f( std::integral_constant<uint32_t, OCT>() ) with the octant of ray.rD (RayOctant; see
 // kAnyOctant): the traversal loops of the pair layouts are instantiated once per octant. Without
 // SSE there is nothing to specialise, and f gets kAnyOctant.
-template <class F> TINYBVH_INLINE decltype( auto ) WithOctant( const bvhvec3& rD, F&& f )
+template <class F> TINYBVH_INLINE decltype( auto ) WithOctant( const Ray& ray, F&& f )
 {
 #if TINYBVH_SSE
-	switch (( std::signbit( rD.x ) ? 1u : 0u ) | ( std::signbit( rD.y ) ? 2u : 0u ) | ( std::signbit( rD.z ) ? 4u : 0u ))
+	switch (RayOctant( ray ))
 	{
 	case 0: return f( std::integral_constant<uint32_t, 0>() );
 	case 1: return f( std::integral_constant<uint32_t, 1>() );
@@ -5572,7 +5611,7 @@ template <class F> TINYBVH_INLINE decltype( auto ) WithOctant( const bvhvec3& rD
 	default: return f( std::integral_constant<uint32_t, 7>() );
 	}
 #else
-	(void)rD;
+	(void)ray;
 	return f( std::integral_constant<uint32_t, kAnyOctant>() );
 #endif
 }
@@ -5639,8 +5678,11 @@ template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry*
 template <class Tree, class = void> struct TreeWidth { static constexpr uint32_t value = 2; };
 template <class Tree> struct TreeWidth<Tree, std::void_t<decltype( Tree::Width )>> { static constexpr uint32_t value = Tree::Width; };
 
+// Forced inline: each instantiation has one caller (its lambda is unique), which then compiles the
+// query set-up, the loop and the primitive test as one function (callgrind, 640 x 400 primary rays:
+// -4% instructions per ray for the BVH and for a TLAS over BVH BLASes; 4-7% less time for the TLAS).
 template <bool ANY_HIT, class Tree, class Query, class R, class PrimTest>
-inline int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tmaxRef, PrimTest&& test, bool& found )
+TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tmaxRef, PrimTest&& test, bool& found )
 {
 	typedef typename Tree::Ref Ref;
 	found = false;
@@ -5874,22 +5916,42 @@ bool BVH_Verbose::IsOccluded( const Ray& ray ) const
 	return detail::AnyHit( bvh, detail::IndexedFetch{ { verts, vertIdx }, primIdx }, detail::VerboseTree{ bvhNode, primIdx }, ray );
 }
 
+namespace detail {
+
+// A tree whose root box the caller has already tested: the TLAS's root-bounds test of a BLAS
+// (TraceBLAS). Testing it again would only cull (the child and triangle tests decide every hit).
+template <class Tree> struct EnteredTree : Tree
+{
+	explicit EnteredTree( const Tree& t ) : Tree( t ) {}
+	template <class Q, class R> TINYBVH_INLINE bool Root( const Q&, R, typename Tree::Ref& r ) const { r = 0; return true; }
+};
+
+// BVH::Intersect / IsOccluded of a BVH that is no TLAS: triangles or custom geometry, per octant.
+// ROOT_TESTED: entered from a TLAS, its root box already tested (EnterBLAS).
+template <bool ANY_HIT, bool ROOT_TESTED, class RayT> TINYBVH_INLINE int32_t TraceBVH( const BVH& bvh, RayT& ray )
+{
+	const IndexedFetch fetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx };
+	return WithOctant( ray, [&]( auto oct ) -> int32_t {
+		typedef BVHTreeT<oct.value> Plain;
+		typedef std::conditional_t<ROOT_TESTED, EnteredTree<Plain>, Plain> Tree;
+		const Tree tree( Plain{ { bvh.bvhNode, bvh.primIdx } } );
+		if constexpr (ANY_HIT) return (int32_t)AnyHit( bvh, fetch, tree, ray );
+		else return ClosestHit( bvh, fetch, tree, ray );
+	} );
+}
+
+} // namespace detail
+
 int32_t BVH::Intersect( Ray& ray ) const
 {
 	if (instList && isTLAS()) return detail::TLASIntersect( *this, ray );  // [tlas]
-	const detail::IndexedFetch fetch{ { verts, vertIdx }, primIdx };
-	return detail::WithOctant( ray.rD, [&]( auto oct ) {
-		return detail::ClosestHit( *this, fetch, detail::BVHTreeT<oct.value>{ { bvhNode, primIdx } }, ray );
-	} );
+	return detail::TraceBVH<false, false>( *this, ray );
 }
 
 bool BVH::IsOccluded( const Ray& ray ) const
 {
 	if (instList && isTLAS()) return detail::TLASIsOccluded( *this, ray );  // [tlas]
-	const detail::IndexedFetch fetch{ { verts, vertIdx }, primIdx };
-	return detail::WithOctant( ray.rD, [&]( auto oct ) {
-		return detail::AnyHit( *this, fetch, detail::BVHTreeT<oct.value>{ { bvhNode, primIdx } }, ray );
-	} );
+	return detail::TraceBVH<true, false>( *this, ray ) != 0;
 }
 
 // ==== [trav.packet] ================================================================================
@@ -6299,7 +6361,7 @@ template <uint32_t OCT> struct SoATreeT  // for rays of octant OCT (see WithOcta
 int32_t BVH_SoA::Intersect( Ray& ray ) const
 {
 	if (usedNodes == 0) return 0;
-	if (tris) return detail::WithOctant( ray.rD, [&]( auto oct ) {
+	if (tris) return detail::WithOctant( ray, [&]( auto oct ) {
 		return detail::ClosestHit( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
 	} );
 	// Custom geometry (no triangle copy): one instantiation, signs read at run time.
@@ -6310,7 +6372,7 @@ int32_t BVH_SoA::Intersect( Ray& ray ) const
 bool BVH_SoA::IsOccluded( const Ray& ray ) const
 {
 	if (usedNodes == 0) return false;
-	if (tris) return detail::WithOctant( ray.rD, [&]( auto oct ) {
+	if (tris) return detail::WithOctant( ray, [&]( auto oct ) {
 		return detail::AnyHit( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
 	} );
 	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
@@ -7463,24 +7525,15 @@ inline Ray ObjectRay( const Ray& ray, const BLASInstance& b, uint32_t i )
 	return r;
 }
 
-// A BLAS entered from the TLAS after its root bounds passed (TraceBLAS): a BVH of triangles skips
-// its own root test, which is that same test again (only a cull: the child and triangle tests
-// decide every hit); its traversal is inlined here rather than called through BVH::Intersect.
-// Other layouts, custom geometry and a TLAS used as a BLAS go through their Intersect / IsOccluded.
-// (callgrind, 64 bunny instances: 4% fewer instructions per TLAS ray over BVH BLASes.)
-template <class Tree> struct EnteredTree : Tree
-{
-	template <class Q, class R> TINYBVH_INLINE bool Root( const Q&, R, typename Tree::Ref& r ) const { r = 0; return true; }
-};
+// A BLAS entered from the TLAS after its root bounds passed (TraceBLAS): a BVH traces inline,
+// without its own root test and the call through BVH::Intersect (TraceBVH with ROOT_TESTED;
+// callgrind, 64 bunny instances: 4% fewer instructions per TLAS ray over BVH BLASes). A TLAS used
+// as a BLAS and the other layouts go through their Intersect / IsOccluded.
 template <bool ANY_HIT, class L> TINYBVH_INLINE int32_t EnterBLAS( const L& l, Ray& r ) { return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r ); }
 template <bool ANY_HIT> inline int32_t EnterBLAS( const BVH& l, Ray& r )
 {
-	if (l.customGetAABB || l.isTLAS()) return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r );
-	const IndexedFetch fetch{ { l.verts, l.vertIdx }, l.primIdx };
-	return WithOctant( r.rD, [&]( auto oct ) -> int32_t {
-		const EnteredTree<BVHTreeT<oct.value>> tree{ { { l.bvhNode, l.primIdx } } };
-		return ANY_HIT ? (int32_t)AnyHit( l, fetch, tree, r ) : ClosestHit( l, fetch, tree, r );
-	} );
+	if (l.isTLAS()) return ANY_HIT ? (int32_t)l.IsOccluded( r ) : l.Intersect( r );
+	return TraceBVH<ANY_HIT, true>( l, r );
 }
 
 // The BLAS traced with the object ray r up to t: 0 or 1 (any hit), its steps (closest hit). The root
@@ -7545,7 +7598,7 @@ template <bool ANY_HIT, class TLAS, class Tree, class RayT> inline int32_t Trave
 int32_t TLASIntersect( const BVH& tlas, Ray& ray )
 {
 	bool found;
-	return WithOctant( ray.rD, [&]( auto oct ) {
+	return WithOctant( ray, [&]( auto oct ) {
 		return TraverseTLAS<false>( tlas, BVHTreeT<oct.value>{ { tlas.bvhNode, tlas.primIdx } }, ray, &ray.hit, found );
 	} );
 }
@@ -7553,7 +7606,7 @@ int32_t TLASIntersect( const BVH& tlas, Ray& ray )
 bool TLASIsOccluded( const BVH& tlas, const Ray& ray )
 {
 	bool found;
-	WithOctant( ray.rD, [&]( auto oct ) {
+	WithOctant( ray, [&]( auto oct ) {
 		TraverseTLAS<true>( tlas, BVHTreeT<oct.value>{ { tlas.bvhNode, tlas.primIdx } }, ray, (Intersection*)nullptr, found );
 	} );
 	return found;
