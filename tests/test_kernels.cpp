@@ -3,8 +3,8 @@
 // occlusion of TINYBVH_TEST_RAYS (default 100k) rays per shared scene against BVH::Intersect /
 // IsOccluded (disagreements settled by the brute-force oracle in double), plus the kernels against
 // the layout's CPU reference; NaN / inf / zero-direction rays miss; a deep tree; an empty scene.
-// The TLAS kernels against the CPU TLAS (40 instances over six BLASes in all three layouts, masks)
-// and against the TLAS_GPU CPU reference; bad rays and an empty TLAS.
+// The TLAS kernels against the CPU TLAS (40 instances over six BLASes in all three layouts, masks,
+// leaves shared by two instances) and against the TLAS_GPU CPU reference; bad rays and an empty TLAS.
 // Every test is skipped, with the reason, when no OpenCL device exists. The program is built once
 // per process (PoCL also caches the compiled binary across processes).
 // Throughput figures: TINYBVH_GPU_BENCH=1 runs Kernels.Throughput (primary / shadow / diffuse rays,
@@ -429,8 +429,11 @@ TEST( Kernels, Throughput )
 
 // The TLAS kernels (trace_tlas / occluded_tlas) against the CPU TLAS: 40 instances of teapot and
 // bunny_lowres (six BLASes: both meshes in all three GPU layouts), rotated, scaled (some mirrored)
-// and translated; all instances, then a ray mask that leaves a third of them out; and against the
-// TLAS_GPU CPU reference (the same code: differences only from the device compiler's arithmetic).
+// and translated; all instances, then a ray mask that leaves a third of them out, then leaves shared
+// by two instances (every fourth instance's transform given to the next, with the same mesh in
+// another layout: equal boxes no split can tell apart), one of each pair masked out, so a leaf must be
+// searched past its first instance and to its last; and against the TLAS_GPU CPU reference (the same
+// code: differences only from the device compiler's arithmetic).
 TEST( Kernels, TLASMatchesCPUTLAS )
 {
 	TBT_NEED_OPENCL();
@@ -441,13 +444,29 @@ TEST( Kernels, TLASMatchesCPUTLAS )
 	ASSERT_TRUE( s.Make( teapot.tris, bunny.tris, 40, 2024 ) );
 	const tbt::SceneBounds b = s.Bounds();
 	const std::vector<tbt::ORay> rays = s.Rays( tbt::TestRayCount( 100000 ), 31 );
-	for (const uint32_t mask : { 0xFFFFu, 5u })
+	for (const int pass : { 0, 1, 2 })
 	{
-		if (mask == 5)
+		const uint32_t mask = pass == 1 ? 5u : pass == 2 ? 0xFFFEu : 0xFFFFu;
+		if (pass > 0)
 		{
-			for (size_t i = 0; i < s.inst.size(); i++) s.inst[i].mask = 1u << ( i % 3 );
+			for (size_t i = 0; i < s.inst.size(); i++) s.inst[i].mask = pass == 1 ? 1u << ( i % 3 ) : 0xFFFFu;
+			if (pass == 2)
+				for (size_t i = 0; i + 1 < s.inst.size(); i += 4)
+				{
+					const uint32_t mesh = s.inst[i].blasIdx / 3;
+					s.inst[i + 1].blasIdx = mesh * 3 + ( s.inst[i].blasIdx + 1 ) % 3;
+					s.inst[i + 1].transform = s.inst[i].transform;
+					s.inst[i + ( i / 4 ) % 2].mask = 1;  // the ray mask skips the first of one pair, the second of the next
+				}
 			s.cpu.Build( s.inst.data(), (uint32_t)s.inst.size(), s.cpuBlas, 6 );
 			ASSERT_TRUE( s.gpu.ConvertFrom( s.cpu ) ) << s.gpu.LastError();
+		}
+		if (pass == 2)  // the pass tests what it claims: some leaf holds more than one instance
+		{
+			uint32_t shared = 0;
+			for (uint32_t n = 0; n < s.cpu.usedNodes; n++) shared += s.cpu.bvhNode[n].triCount > 1;
+			ASSERT_GT( shared, 0u ) << "no TLAS leaf holds two instances";
+			std::printf( "[ gpu tlas ] %u TLAS leaves hold more than one instance\n", shared );
 		}
 		const std::vector<tbt::TLASHit> want = tbt::TraceTLAS( s.cpu, rays, mask ), ref = tbt::TraceTLAS( s.gpu, rays, mask );
 		const std::vector<float> occT = tbt::TLASOcclusionDistances( want, b.extent, 17 );
@@ -471,7 +490,7 @@ TEST( Kernels, TLASMatchesCPUTLAS )
 			gotOcc[i] = flags[i] ? 1 : 0;
 			refDiffer += got[i].hit != ref[i].hit || ( got[i].hit && ( got[i].inst != ref[i].inst || got[i].prim != ref[i].prim ) ) || gotOcc[i] != refOcc[i];
 		}
-		const std::string what = "TLAS kernel (mask " + std::to_string( mask ) + ")";
+		const std::string what = "TLAS kernel (mask " + std::to_string( mask ) + ( pass == 2 ? ", shared leaves)" : ")" );
 		tbt::CompareTLAS( what, want, got, wantOcc, gotOcc, b );
 		EXPECT_LE( refDiffer, in.size() / 1000 ) << what << ": kernel and CPU reference differ too often";
 		std::printf( "[ kernel   ] %s: closest %.1f ms, occluded %.1f ms; vs CPU reference: %zu rays differ\n", what.c_str(), msClosest, msOcc, refDiffer );
