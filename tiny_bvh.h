@@ -5546,7 +5546,8 @@ TINYBVH_INLINE float BoxEntryT( const bvhvec3& bmin, const bvhvec3& bmax, const 
 
 // The test on per-axis vectors whose lanes are already [near 1, far 1, near 2, far 2]. A missed
 // child gets kMiss by a blend, not a branch per child (callgrind, samurai_monastry, the bench's
-// primary / shadow rays: 3.3% / 5.0% fewer instructions per BVH ray).
+// primary / shadow rays: 3.3% / 5.0% fewer instructions per BVH ray; the same time for those coherent
+// rays, whose branches were predicted, and 2% less for diffuse rays).
 TINYBVH_INLINE void BoxPairNearFar( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
 {
 	const __m128 tx = _mm_mul_ps( _mm_sub_ps( axis[0], q.o4[0] ), q.r4[0] );
@@ -7443,13 +7444,14 @@ template <class T> inline bool InvertAffine( const T* m, T* inv )
 	double s = 0;
 	for (int i = 0; i < 11; i++) if (( i & 3 ) != 3) s = std::max( s, std::fabs( (double)m[i] ) );
 	if (!( std::fabs( det ) > 1e-12 * s * s * s )) return false;
-	const double r = 1.0 / det;
-	double o[12] = { A * r, ( c * h - b * k ) * r, ( b * f - c * e ) * r, 0, B * r, ( a * k - c * g ) * r,
-		( c * d - a * f ) * r, 0, C * r, ( b * g - a * h ) * r, ( a * e - b * d ) * r, 0 };
-	for (int row = 0; row < 3; row++)  // translation: -R^-1 t
-		o[row * 4 + 3] = -( o[row * 4] * m[3] + o[row * 4 + 1] * m[7] + o[row * 4 + 2] * m[11] );
-	T out[12];
-	for (int i = 0; i < 12; i++) out[i] = (T)o[i];
+	// Straight into named doubles, converted once: a double[12] on the stack, read back as vector
+	// conversions, stalled on store forwarding (Update: 90 -> 57 ns per instance, 1 thread).
+	const double r = 1.0 / det, tx = m[3], ty = m[7], tz = m[11];
+	const double i0 = A * r, i1 = ( c * h - b * k ) * r, i2 = ( b * f - c * e ) * r;
+	const double i4 = B * r, i5 = ( a * k - c * g ) * r, i6 = ( c * d - a * f ) * r;
+	const double i8 = C * r, i9 = ( b * g - a * h ) * r, i10 = ( a * e - b * d ) * r;
+	const T out[12] = { (T)i0, (T)i1, (T)i2, (T)-( i0 * tx + i1 * ty + i2 * tz ),  // translation: -R^-1 t
+		(T)i4, (T)i5, (T)i6, (T)-( i4 * tx + i5 * ty + i6 * tz ), (T)i8, (T)i9, (T)i10, (T)-( i8 * tx + i9 * ty + i10 * tz ) };
 	if (!AllFinite( out, 12 )) return false;  // a float inverse can overflow
 	for (int i = 0; i < 12; i++) inv[i] = out[i];
 	inv[12] = inv[13] = inv[14] = 0, inv[15] = 1;
