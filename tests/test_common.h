@@ -154,6 +154,19 @@ TreeWalk WalkTree( const tinybvh::BVH& bvh, bool checkTriangles = true );
 /// unused, so its bytes are not compared) and primIdx; names the first difference.
 ::testing::AssertionResult SameTree( const tinybvh::BVH& a, const tinybvh::BVH& b );
 
+/// Leaves, and instances past the first of their leaf, of a float or double TLAS (slot 1 is unused
+/// and skipped); each of those extra instances goes to extra( first of the leaf, extra one ).
+template <class TLAS, class F> void CountLeafSharing( const TLAS& tlas, uint64_t& leaves, uint64_t& shared, F&& extra )
+{
+	for (uint64_t i = 0; i < tlas.usedNodes; i++)
+	{
+		const auto& n = tlas.bvhNode[i];
+		if (i == 1 || !n.isLeaf()) continue;
+		leaves++;
+		for (uint64_t k = 1; k < n.triCount; k++) shared++, extra( tlas.primIdx[n.leftFirst], tlas.primIdx[n.leftFirst + k] );
+	}
+}
+
 /// Threads of this process (entries in /proc/self/task); -1 where that cannot be read.
 int ThreadCount();
 

@@ -463,10 +463,11 @@ TEST( Kernels, TLASMatchesCPUTLAS )
 		}
 		if (pass == 2)  // the pass tests what it claims: some leaf holds more than one instance
 		{
-			uint32_t shared = 0;
-			for (uint32_t n = 0; n < s.cpu.usedNodes; n++) shared += s.cpu.bvhNode[n].triCount > 1;
+			uint64_t leaves = 0, shared = 0;
+			tbt::CountLeafSharing( s.cpu, leaves, shared, []( uint64_t, uint64_t ) {} );
 			ASSERT_GT( shared, 0u ) << "no TLAS leaf holds two instances";
-			std::printf( "[ gpu tlas ] %u TLAS leaves hold more than one instance\n", shared );
+			std::printf( "[ gpu tlas ] %llu instances share a TLAS leaf with an earlier one (%llu leaves)\n",
+				(unsigned long long)shared, (unsigned long long)leaves );
 		}
 		const std::vector<tbt::TLASHit> want = tbt::TraceTLAS( s.cpu, rays, mask ), ref = tbt::TraceTLAS( s.gpu, rays, mask );
 		const std::vector<float> occT = tbt::TLASOcclusionDistances( want, b.extent, 17 );

@@ -297,19 +297,6 @@ TEST( TLAS, RecordBuildMatchesBinnedBuild )
 }
 #endif
 
-// Leaves, and instances past the first of their leaf, of a float or double TLAS; each of those
-// extra instances goes to extra( first of the leaf, extra one ).
-template <class TLAS, class F> void CountLeafSharing( const TLAS& tlas, uint64_t& leaves, uint64_t& shared, F&& extra )
-{
-	for (uint64_t i = 0; i < tlas.usedNodes; i++)
-	{
-		const auto& n = tlas.bvhNode[i];
-		if (i == 1 || !n.isLeaf()) continue;
-		leaves++;
-		for (uint64_t k = 1; k < n.triCount; k++) shared++, extra( tlas.primIdx[n.leftFirst], tlas.primIdx[n.leftFirst + k] );
-	}
-}
-
 // The TLAS builders price an instance as a BLAS traversal (InstanceCost), not as one triangle: every
 // leaf holds one instance, except instances with the same box, which no split can tell apart. (At the
 // triangle cost, a third of the leaves of this scene held two or more.) Float and double TLAS, binned
@@ -336,10 +323,37 @@ TEST( TLAS, LeavesHoldOneInstance )
 		EXPECT_STREQ( tlas.LastError(), "" );
 		EXPECT_EQ( tlas.c_int, 1.0f );
 		uint64_t leaves = 0, shared = 0;
-		CountLeafSharing( tlas, leaves, shared, sameBox );
+		tbt::CountLeafSharing( tlas, leaves, shared, sameBox );
 		EXPECT_EQ( leaves + shared, 600u );
 		EXPECT_LE( shared, 1u );  // at most instances 3 and 7 together
+		if (!sweep) { EXPECT_EQ( shared, 1u ); }  // the bins cannot part equal centroids (a sweep may)
 		CompareWithFlattened( tlas, s, WorldRays( s.flat, RayCount( 4000 ), 5 ) );
+		// Rays at the coincident pair, with each of the two masked out in turn: the other one must
+		// still be hit, so a leaf that holds both is searched past its first instance.
+		const bvhvec3 c = ( s.inst[3].aabbMin + s.inst[3].aabbMax ) * 0.5f;
+		const tbt::SceneBounds b = tbt::BoundsOf( s.flat.data(), s.flat.size() / 12 );
+		tbt::Rng rng( 17 );
+		std::vector<tbt::ORay> atPair;
+		for (int k = 0; k < 400; k++)
+		{
+			float o[3];
+			for (int a = 0; a < 3; a++) o[a] = rng.Range( (float)b.bmin[a], (float)b.bmax[a] );
+			atPair.push_back( tbt::MakeORay( o[0], o[1], o[2], c.x - o[0], c.y - o[1], c.z - o[2] ) );
+		}
+		for (const uint32_t hidden : { 3u, 7u })
+		{
+			SCOPED_TRACE( "instance " + std::to_string( hidden ) + " masked out" );
+			Scene sub;  // the oracle's scene: every instance but the hidden one
+			const size_t perInst = tris.size() * 4;
+			for (uint32_t i = 0; i < 600; i++) if (i != hidden)
+			{
+				sub.flat.insert( sub.flat.end(), s.flat.begin() + i * perInst, s.flat.begin() + ( i + 1 ) * perInst );
+				for (uint32_t p = 0; p < tris.size() / 3; p++) sub.flatInst.push_back( i ), sub.flatPrim.push_back( p );
+			}
+			s.inst[hidden].mask = 2;
+			CompareWithFlattened( tlas, sub, atPair, 1 );
+			s.inst[hidden].mask = BLASInstance().mask;
+		}
 	}
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 	std::vector<bvhdbl3> dv( tris.size() );
@@ -352,7 +366,7 @@ TEST( TLAS, LeavesHoldOneInstance )
 	BVH_Double tlasD;
 	ASSERT_TRUE( tlasD.Build( instD.data(), 600, listD, 1 ) );
 	uint64_t leavesD = 0, sharedD = 0;
-	CountLeafSharing( tlasD, leavesD, sharedD, sameBox );  // the same instances and boxes as the float scene
+	tbt::CountLeafSharing( tlasD, leavesD, sharedD, sameBox );  // the same instances and boxes as the float scene
 	EXPECT_EQ( leavesD + sharedD, 600u );
 	EXPECT_LE( sharedD, 1u );
 	EXPECT_EQ( tlasD.c_int, 1.0f );
