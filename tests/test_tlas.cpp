@@ -139,6 +139,20 @@ Scene MakeScene( uint32_t n, const std::vector<const std::vector<bvhvec4>*>& tri
 	return s;
 }
 
+// The instances i of all (one mesh of triCount triangles each) for which keep( i ) holds: the
+// oracle's scene when a mask leaves the others out.
+template <class F> Scene SubScene( const Scene& all, uint32_t triCount, F&& keep )
+{
+	Scene sub;
+	const size_t perInst = (size_t)triCount * 12;
+	for (uint32_t i = 0; i < (uint32_t)all.inst.size(); i++) if (keep( i ))
+	{
+		sub.flat.insert( sub.flat.end(), all.flat.begin() + i * perInst, all.flat.begin() + ( i + 1 ) * perInst );
+		for (uint32_t p = 0; p < triCount; p++) sub.flatInst.push_back( i ), sub.flatPrim.push_back( p );
+	}
+	return sub;
+}
+
 // One BVH over tris as the only BLAS and n random instances of it (MakeScene); the TLAS is left to
 // the test, which may edit the instances first.
 struct OneBLAS
@@ -343,13 +357,7 @@ TEST( TLAS, LeavesHoldOneInstance )
 		for (const uint32_t hidden : { 3u, 7u })
 		{
 			SCOPED_TRACE( "instance " + std::to_string( hidden ) + " masked out" );
-			Scene sub;  // the oracle's scene: every instance but the hidden one
-			const size_t perInst = tris.size() * 4;
-			for (uint32_t i = 0; i < 600; i++) if (i != hidden)
-			{
-				sub.flat.insert( sub.flat.end(), s.flat.begin() + i * perInst, s.flat.begin() + ( i + 1 ) * perInst );
-				for (uint32_t p = 0; p < tris.size() / 3; p++) sub.flatInst.push_back( i ), sub.flatPrim.push_back( p );
-			}
+			const Scene sub = SubScene( s, (uint32_t)tris.size() / 3, [&]( uint32_t i ) { return i != hidden; } );
 			s.inst[hidden].mask = 2;
 			CompareWithFlattened( tlas, sub, atPair, 1 );
 			s.inst[hidden].mask = BLASInstance().mask;
@@ -458,13 +466,7 @@ TEST( TLAS, Masks )
 	for (uint32_t rayMask : { 1u, 2u })
 	{
 		SCOPED_TRACE( "ray mask " + std::to_string( rayMask ) );
-		Scene sub;  // the oracle sees only the instances whose mask matches
-		const size_t perInst = bunny.tris.size() * 4;
-		for (uint32_t i = 0; i < 16; i++) if (all.inst[i].mask & rayMask)
-		{
-			sub.flat.insert( sub.flat.end(), all.flat.begin() + i * perInst, all.flat.begin() + ( i + 1 ) * perInst );
-			for (uint32_t p = 0; p < bunny.triCount; p++) sub.flatInst.push_back( i ), sub.flatPrim.push_back( p );
-		}
+		const Scene sub = SubScene( all, bunny.triCount, [&]( uint32_t i ) { return ( all.inst[i].mask & rayMask ) != 0; } );
 		CompareWithFlattened( tlas, sub, WorldRays( all.flat, RayCount( 6000 ), rayMask ), rayMask );
 	}
 	// A ray whose mask matches no instance misses everything.
