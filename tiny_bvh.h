@@ -5385,6 +5385,27 @@ struct RayQuery : RayQueryT<float>
 #endif
 };
 
+inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
+{
+#if defined( __GNUC__ ) || defined( __clang__ )
+	return (uint32_t)__builtin_ctz( m );
+#else
+	uint32_t i = 0;  // portable (MSVC compiles this to a bit scan)
+	while (!( m & 1 )) m >>= 1, i++;
+	return i;
+#endif
+}
+inline uint32_t HighestBit( uint32_t m )  // index of the highest set bit; m != 0
+{
+#if defined( __GNUC__ ) || defined( __clang__ )
+	return 31u - (uint32_t)__builtin_clz( m );
+#else
+	uint32_t i = 31;
+	while (!( m >> i & 1 )) i--;
+	return i;
+#endif
+}
+
 inline bool Finite3( const bvhvec3& v ) { return std::isfinite( v.x ) && std::isfinite( v.y ) && std::isfinite( v.z ); }
 #ifndef NO_DOUBLE_PRECISION_SUPPORT
 inline bool Finite3( const bvhdbl3& v ) { return std::isfinite( v.x ) && std::isfinite( v.y ) && std::isfinite( v.z ); }
@@ -5407,6 +5428,7 @@ template <class V> TINYBVH_INLINE uint32_t OctantOf( const V& rD )
 	return ( std::signbit( rD.x ) ? 1u : 0u ) | ( std::signbit( rD.y ) ? 2u : 0u ) | ( std::signbit( rD.z ) ? 4u : 0u );
 }
 
+template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q );
 // The per-ray constants of a valid ray (ValidRay); octant: OctantOf( rD ). TRIANGLES false: only
 // what the box tests read (a TLAS tests no triangles).
 template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE void FillQueryT( const V& O, const V& D, const V& rD, uint32_t octant, RayQueryT<R>& q )
@@ -5414,7 +5436,12 @@ template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE void FillQuery
 	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
 	// Near slab by the sign bit (-0.0 behaves as a negative direction): min at 0..2, max at 4..6.
 	q.nx = ( octant & 1 ) << 2, q.ny = 1 + ( ( octant & 2 ) << 1 ), q.nz = 2 + ( octant & 4 );
-	if (!TRIANGLES) return;
+	if (TRIANGLES) FillTriangleQueryT( O, D, rD, q );
+}
+
+// The part of FillQueryT that only the triangle test reads (Intersect256Rays fills just this).
+template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
+{
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
 	const R ax = std::fabs( D.x ), ay = std::fabs( D.y ), az = std::fabs( D.z );
 	q.kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
@@ -5967,7 +5994,8 @@ bool BVH::IsOccluded( const Ray& ray ) const
 // 8 at a time (AVX; one at a time without it). Same hits as 256 Intersect calls: every per-ray box
 // test accepts at least what BoxEntry / BoxPair accept, and every hit is decided by the same
 // watertight IntersectTriangle with the ray's own RayQuery; the 8-wide float test in front of it
-// only skips rays that certainly miss a triangle (see PacketRejects). Invalid rays (NaN, zero
+// only skips rays that certainly miss a triangle (see PacketRejects). The triangle test's per-ray
+// constants are made for a group of 8 when it first reaches a leaf. Invalid rays (NaN, zero
 // direction) stay inactive and miss; a packet whose origins differ, custom geometry and a failed
 // allocation take the single-ray path.
 
@@ -5976,12 +6004,14 @@ namespace detail {
 struct alignas( 64 ) Packet256
 {
 	float rx[256], ry[256], rz[256], t[256];      // reciprocal directions; tmax (lowered by hits)
-	float sx[256], sy[256];                       // shear constants of the watertight test
+	float sx[256], sy[256], sz[256];              // the watertight test's shear constants ...
+	uint8_t kx[256], ky[256], kz[256];            // ... and axes (PacketGroupSetup)
 	float u[256], v[256];
 	uint32_t ref[256];                            // reference of the closest hit so far
-	RayQueryT<float> q[256];                      // each ray's triangle test constants
-	uint8_t uniformK[32];                         // group of 8 shares kx, ky, kz
 	uint8_t hit[256], valid[256];
+	uint8_t ready[32];                            // group of 8: its shear constants and axes are set
+	uint8_t uniformK[32];                         // group of 8 shares kx, ky, kz
+	const Ray* rays;
 	float ox, oy, oz;
 	float rmin[3], rmax[3];                       // bounds of rD over the packet (interval test)
 	bool interval;                                // all rD finite: the interval test is valid
@@ -6051,12 +6081,49 @@ inline uint32_t PacketBoxMask( const Packet256& P, uint32_t g, const float* b )
 #endif
 }
 
-// Bits of lanes g + l with first <= g + l < last.
+// Over the 256 rays at r: do all share r[0].O (same)? Are every O, D and rD finite (finite)? The
+// bounds of rD per axis (rmin, rmax; for the interval test). No early exit: one pass of loads.
+inline void PacketPrepass( const Ray* r, bool& same, bool& finite, float rmin[3], float rmax[3] )
+{
+#if TINYBVH_SSE
+	// Lane 3 of each load is the word after the vector (see SetupQuery); it is read and ignored.
+	const __m128 o = _mm_loadu_ps( &r[0].O.x ), big = _mm_set1_ps( std::numeric_limits<float>::max() );
+	const __m128 absMask = _mm_castsi128_ps( _mm_set1_epi32( 0x7fffffff ) );
+	__m128 lo = _mm_set1_ps( kMiss ), hi = _mm_set1_ps( -kMiss ), differ = _mm_setzero_ps(), bad = differ;
+	for (uint32_t i = 0; i < 256; i++)
+	{
+		const __m128 O = _mm_loadu_ps( &r[i].O.x ), D = _mm_loadu_ps( &r[i].D.x ), rD = _mm_loadu_ps( &r[i].rD.x );
+		differ = _mm_or_ps( differ, _mm_cmpneq_ps( O, o ) );  // (NaN origins differ: the single-ray path)
+		lo = _mm_min_ps( lo, rD ), hi = _mm_max_ps( hi, rD );
+		// not (|x| <= max): true for inf and NaN
+		bad = _mm_or_ps( bad, _mm_or_ps( _mm_cmpnle_ps( _mm_and_ps( D, absMask ), big ), _mm_cmpnle_ps( _mm_and_ps( rD, absMask ), big ) ) );
+	}
+	same = ( _mm_movemask_ps( differ ) & 7 ) == 0, finite = ( _mm_movemask_ps( bad ) & 7 ) == 0 && Finite3( r[0].O );
+	float l[4], h[4];
+	_mm_storeu_ps( l, lo ), _mm_storeu_ps( h, hi );
+	for (int a = 0; a < 3; a++) rmin[a] = l[a], rmax[a] = h[a];
+#else
+	uint32_t equal = 1, fin = Finite3( r[0].O ) ? 1 : 0;
+	for (int a = 0; a < 3; a++) rmin[a] = kMiss, rmax[a] = -kMiss;
+	for (uint32_t i = 0; i < 256; i++)
+	{
+		equal &= ( r[i].O.x == r[0].O.x ) & ( r[i].O.y == r[0].O.y ) & ( r[i].O.z == r[0].O.z );
+		for (int a = 0; a < 3; a++)
+		{
+			const float rd = Axis( r[i].rD, a ), d = Axis( r[i].D, a );
+			rmin[a] = std::min( rmin[a], rd ), rmax[a] = std::max( rmax[a], rd );
+			fin &= ( std::fabs( rd ) <= std::numeric_limits<float>::max() ) & ( std::fabs( d ) <= std::numeric_limits<float>::max() );
+		}
+	}
+	same = equal != 0, finite = fin != 0;
+#endif
+}
+
+// Bits of lanes g + l (l < 8) with first <= g + l < last.
 inline uint32_t PacketLanes( uint32_t g, uint32_t first, uint32_t last )
 {
-	uint32_t m = 0;
-	for (uint32_t l = 0; l < 8; l++) if (g + l >= first && g + l < last) m |= 1u << l;
-	return m;
+	const uint32_t lo = first > g ? std::min( first - g, 8u ) : 0, hi = last > g ? std::min( last - g, 8u ) : 0;
+	return ( ( 1u << hi ) - 1 ) & ~( ( 1u << lo ) - 1 );
 }
 
 // Narrows [first, last) to the rays that hit box b; false if none does.
@@ -6064,33 +6131,67 @@ inline bool PacketRange( const Packet256& P, const float* b, uint32_t& first, ui
 {
 	if (PacketMissesBox( P, b )) return false;
 	uint32_t f = 256, g = first & ~7u;
-	for (; g < last && f == 256; g += 8)
+	for (; g < last; g += 8)
 	{
 		const uint32_t m = PacketBoxMask( P, g, b ) & PacketLanes( g, first, last );
-		for (uint32_t l = 0; l < 8 && f == 256; l++) if (m >> l & 1) f = g + l;
+		if (m) { f = g + LowestBit( m ); break; }
 	}
 	if (f == 256) return false;
 	for (g = ( last - 1 ) & ~7u;; g -= 8)  // ends: ray f hits
 	{
 		const uint32_t m = PacketBoxMask( P, g, b ) & PacketLanes( g, f, last );
-		if (m) { uint32_t l = 7; while (!( m >> l & 1 )) l--; last = g + l + 1; break; }
+		if (m) { last = g + HighestBit( m ) + 1; break; }
 	}
 	first = f;
 	return true;
 }
 
+// The triangle test's constants of the 8 rays from g, made when the group first reaches a leaf (a
+// ray that only crosses interior boxes never needs them): FillTriangleQueryT's axes and shear,
+// whether the 8 share their axes (PacketRejects needs that), and zeros for a ray that must miss.
+inline void PacketGroupSetup( Packet256& P, uint32_t g )
+{
+	for (uint32_t i = g; i < g + 8; i++)
+	{
+		RayQueryT<float> q{};
+		if (P.valid[i]) FillTriangleQueryT( P.rays[i].O, P.rays[i].D, P.rays[i].rD, q );
+		P.kx[i] = (uint8_t)q.kx, P.ky[i] = (uint8_t)q.ky, P.kz[i] = (uint8_t)q.kz, P.sx[i] = q.sx, P.sy[i] = q.sy, P.sz[i] = q.sz;
+	}
+	bool same = P.valid[g] != 0;  // (an invalid ray is never tested against a triangle)
+	for (uint32_t i = g + 1; i < g + 8; i++) same = same && P.kx[i] == P.kx[g] && P.ky[i] == P.ky[g];
+	P.uniformK[g >> 3] = same ? 1 : 0, P.ready[g >> 3] = 1;  // (kx, ky fix kz)
+}
+
+// Ray i's query as FillTriangleQueryT makes it (the fields IntersectTriangleT reads; the others
+// stay zero): its axes and shear, and the packet's one origin permuted.
+TINYBVH_INLINE RayQueryT<float> PacketQuery( const Packet256& P, uint32_t i )
+{
+	const float o[3] = { P.ox, P.oy, P.oz };
+	RayQueryT<float> q{};
+	q.kx = P.kx[i], q.ky = P.ky[i], q.kz = P.kz[i], q.sx = P.sx[i], q.sy = P.sy[i], q.sz = P.sz[i];
+	q.okx = o[q.kx], q.oky = o[q.ky], q.okz = o[q.kz];
+	return q;
+}
+
 // Lanes of group g that certainly miss triangle (v0, v1, v2): the watertight test's edge functions
-// in float, 8 rays at once, rejected only where two of them have opposite signs by a margin (1e-5
-// of their scale) far above every rounding difference between this and IntersectTriangle's float
-// shear (a few float ulps), so IntersectTriangle would reject these rays too. Needs the 8 rays to
-// share kx, ky, kz. NaN or overflow compares false: such lanes are not rejected.
+// in float, 8 rays at once, rejected only where two of them have opposite signs by a margin above
+// every difference from IntersectTriangle's values, so that it would reject these rays too. Per
+// vertex i, M = |dx| + |dy| + (|sx| + |sy|) |dz| bounds the unprojected terms and A = |X| + |Y| the
+// projected ones. The sheared X, Y here and there differ by at most 2^-22 M (a multiply-add may be
+// fused in one and not the other), and the float products here add 2^-23 of A1 A2, so edge
+// function U (vertices 1, 2) differs by at most 2^-22 (M1 A2 + M2 A1 + A1 A2). The margin is 1e-6
+// (about 4x that) of this sum, plus 1e-30 for denormal products, whose error is absolute. The old
+// margin, 1e-5 M1 M2, grew with the distance to the triangle instead of its projected size and let
+// through most rays near small distant triangles. Needs the 8 rays to share kx, ky, kz. NaN or
+// overflow compares false: such lanes are not rejected.
 inline uint32_t PacketRejects( const Packet256& P, uint32_t g, const float* v0, const float* v1, const float* v2 )
 {
 #if TINYBVH_SSE && defined( __AVX__ )
-	const RayQueryT<float>& q = P.q[g];
+	const RayQueryT<float> q = PacketQuery( P, g );
 	const __m256 sx = _mm256_load_ps( P.sx + g ), sy = _mm256_load_ps( P.sy + g );
 	const __m256 asx = _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), sx ), asy = _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), sy );
-	__m256 X[3], Y[3], M[3];
+	const __m256 absMask = _mm256_castsi256_ps( _mm256_set1_epi32( 0x7fffffff ) );
+	__m256 X[3], Y[3], M[3], A[3];
 	const float* v[3] = { v0, v1, v2 };
 	for (int i = 0; i < 3; i++)
 	{
@@ -6099,11 +6200,16 @@ inline uint32_t PacketRejects( const Packet256& P, uint32_t g, const float* v0, 
 		X[i] = _mm256_sub_ps( _mm256_set1_ps( dx ), _mm256_mul_ps( sx, z ) );
 		Y[i] = _mm256_sub_ps( _mm256_set1_ps( dy ), _mm256_mul_ps( sy, z ) );
 		M[i] = _mm256_add_ps( _mm256_set1_ps( std::fabs( dx ) + std::fabs( dy ) ), _mm256_mul_ps( _mm256_add_ps( asx, asy ), _mm256_set1_ps( std::fabs( dz ) ) ) );
+		A[i] = _mm256_add_ps( _mm256_and_ps( X[i], absMask ), _mm256_and_ps( Y[i], absMask ) );
 	}
-	const __m256 k = _mm256_set1_ps( 1e-5f );
-	const __m256 U = _mm256_sub_ps( _mm256_mul_ps( X[2], Y[1] ), _mm256_mul_ps( Y[2], X[1] ) ), mU = _mm256_mul_ps( k, _mm256_mul_ps( M[1], M[2] ) );
-	const __m256 V = _mm256_sub_ps( _mm256_mul_ps( X[0], Y[2] ), _mm256_mul_ps( Y[0], X[2] ) ), mV = _mm256_mul_ps( k, _mm256_mul_ps( M[0], M[2] ) );
-	const __m256 W = _mm256_sub_ps( _mm256_mul_ps( X[1], Y[0] ), _mm256_mul_ps( Y[1], X[0] ) ), mW = _mm256_mul_ps( k, _mm256_mul_ps( M[0], M[1] ) );
+	const __m256 k = _mm256_set1_ps( 1e-6f ), floor = _mm256_set1_ps( 1e-30f );
+	auto margin = [&]( int i, int j ) {
+		const __m256 sum = _mm256_add_ps( _mm256_add_ps( _mm256_mul_ps( M[i], A[j] ), _mm256_mul_ps( M[j], A[i] ) ), _mm256_mul_ps( A[i], A[j] ) );
+		return _mm256_add_ps( _mm256_mul_ps( k, sum ), floor );
+	};
+	const __m256 U = _mm256_sub_ps( _mm256_mul_ps( X[2], Y[1] ), _mm256_mul_ps( Y[2], X[1] ) ), mU = margin( 1, 2 );
+	const __m256 V = _mm256_sub_ps( _mm256_mul_ps( X[0], Y[2] ), _mm256_mul_ps( Y[0], X[2] ) ), mV = margin( 0, 2 );
+	const __m256 W = _mm256_sub_ps( _mm256_mul_ps( X[1], Y[0] ), _mm256_mul_ps( Y[1], X[0] ) ), mW = margin( 0, 1 );
 	const __m256 zero = _mm256_setzero_ps();
 	const __m256 neg = _mm256_or_ps( _mm256_or_ps( _mm256_cmp_ps( _mm256_add_ps( U, mU ), zero, _CMP_LT_OQ ),
 		_mm256_cmp_ps( _mm256_add_ps( V, mV ), zero, _CMP_LT_OQ ) ), _mm256_cmp_ps( _mm256_add_ps( W, mW ), zero, _CMP_LT_OQ ) );
@@ -6122,17 +6228,18 @@ inline void PacketLeaf( const BVH& bvh, const TriangleFetch& fetch, Packet256& P
 	{
 		const uint32_t lanes = PacketBoxMask( P, g, &leaf.aabbMin.x ) & PacketLanes( g, first, last );
 		if (!lanes) continue;
+		if (!P.ready[g >> 3]) PacketGroupSetup( P, g );
 		for (uint32_t j = 0; j < leaf.triCount; j++)
 		{
 			const uint32_t ref = leaf.leftFirst + j;
 			const float *a, *b, *c;
 			fetch.Get( bvh.primIdx[ref], a, b, c );
 			uint32_t m = lanes & ~( P.uniformK[g >> 3] ? PacketRejects( P, g, a, b, c ) : 0u );
-			for (uint32_t l = 0; m; l++, m >>= 1) if (m & 1)
+			for (; m; m &= m - 1)
 			{
-				const uint32_t i = g + l;
+				const uint32_t i = g + LowestBit( m );
 				float u, v;
-				if (IntersectTriangleT( a, b, c, P.q[i], P.t[i], u, v )) P.u[i] = u, P.v[i] = v, P.ref[i] = ref, P.hit[i] = 1;
+				if (IntersectTriangleT( a, b, c, PacketQuery( P, i ), P.t[i], u, v )) P.u[i] = u, P.v[i] = v, P.ref[i] = ref, P.hit[i] = 1;
 			}
 		}
 	}
@@ -6143,24 +6250,16 @@ inline void PacketLeaf( const BVH& bvh, const TriangleFetch& fetch, Packet256& P
 void BVH::Intersect256Rays( Ray* first ) const
 {
 	if (!first) return;
-	bool coherent = bvhNode && idxCount > 0 && !customGetAABB;
-	for (uint32_t i = 1; i < 256 && coherent; i++)
-		coherent = first[i].O.x == first[0].O.x && first[i].O.y == first[0].O.y && first[i].O.z == first[0].O.z;
+	bool coherent = bvhNode && idxCount > 0 && !customGetAABB, finite = false;
+	const float o[3] = { first[0].O.x, first[0].O.y, first[0].O.z };
+	float rmin[3], rmax[3];
 	if (coherent)
 	{
+		detail::PacketPrepass( first, coherent, finite, rmin, rmax );
 		// A packet that misses the root box as a whole is done before any per-ray setup.
-		const float o[3] = { first[0].O.x, first[0].O.y, first[0].O.z };
-		float rmin[3] = { detail::kMiss, detail::kMiss, detail::kMiss }, rmax[3] = { -detail::kMiss, -detail::kMiss, -detail::kMiss };
-		bool finite = true;
-		for (uint32_t i = 0; i < 256; i++)
-		{
-			const float rd[3] = { first[i].rD.x, first[i].rD.y, first[i].rD.z };
-			for (int a = 0; a < 3; a++) rmin[a] = std::min( rmin[a], rd[a] ), rmax[a] = std::max( rmax[a], rd[a] );
-			finite = finite && detail::Finite3( first[i].rD ) && detail::Finite3( first[i].D );
-		}
-		if (finite && detail::Finite3( first[0].O ) && detail::IntervalMissesBox( o, rmin, rmax, &bvhNode[0].aabbMin.x )) return;
+		if (coherent && finite && detail::IntervalMissesBox( o, rmin, rmax, &bvhNode[0].aabbMin.x )) return;
 	}
-	// The packet state is 26 KB: from the context rather than the caller's stack.
+	// The packet state is about 11 KB: from the context rather than the caller's stack.
 	detail::Packet256* heap = coherent ? (detail::Packet256*)context.malloc( sizeof( detail::Packet256 ), context.userdata ) : nullptr;
 	if (!heap)  // different origins, custom geometry, an empty tree or no memory: one ray at a time
 	{
@@ -6169,29 +6268,18 @@ void BVH::Intersect256Rays( Ray* first ) const
 	}
 	detail::Packet256& P = *heap;
 	// setup; a ray that must miss (NaN, zero direction) stays inactive: tmax -1 fails every box test
-	P.ox = first[0].O.x, P.oy = first[0].O.y, P.oz = first[0].O.z, P.interval = true;
-	for (int a = 0; a < 3; a++) P.rmin[a] = detail::kMiss, P.rmax[a] = -detail::kMiss;
+	// (The interval test uses the bounds above; a ray that stays inactive only widens them.)
+	P.ox = o[0], P.oy = o[1], P.oz = o[2], P.interval = finite, P.rays = first;
+	for (int a = 0; a < 3; a++) P.rmin[a] = rmin[a], P.rmax[a] = rmax[a];
 	for (uint32_t i = 0; i < 256; i++)
 	{
 		const Ray& r = first[i];
-		P.hit[i] = 0, P.valid[i] = detail::SetupQueryT<float>( r.O, r.D, r.rD, P.q[i] ) ? 1 : 0;
-		if (!P.valid[i])
-		{
-			P.q[i] = detail::RayQueryT<float>(), P.rx[i] = P.ry[i] = P.rz[i] = 1, P.t[i] = -1, P.sx[i] = P.sy[i] = 0;
-			continue;
-		}
-		P.rx[i] = r.rD.x, P.ry[i] = r.rD.y, P.rz[i] = r.rD.z, P.t[i] = r.hit.t;
-		P.sx[i] = P.q[i].sx, P.sy[i] = P.q[i].sy;
-		const float rd[3] = { r.rD.x, r.rD.y, r.rD.z };
-		for (int a = 0; a < 3; a++) P.rmin[a] = std::min( P.rmin[a], rd[a] ), P.rmax[a] = std::max( P.rmax[a], rd[a] );
-		P.interval = P.interval && detail::Finite3( r.rD );
+		// finite: every O, D and rD is finite, so ValidRay only asks for a nonzero D
+		P.hit[i] = 0, P.valid[i] = ( finite ? !( r.D.x == 0 && r.D.y == 0 && r.D.z == 0 ) : detail::ValidRay( r.O, r.D ) ) ? 1 : 0;
+		if (P.valid[i]) P.rx[i] = r.rD.x, P.ry[i] = r.rD.y, P.rz[i] = r.rD.z, P.t[i] = r.hit.t;
+		else P.rx[i] = P.ry[i] = P.rz[i] = 1, P.t[i] = -1;
 	}
-	for (uint32_t g = 0; g < 32; g++)
-	{
-		bool same = P.valid[g * 8] != 0;  // (an invalid ray's query is a copy: it never gets tested)
-		for (uint32_t l = 1; l < 8; l++) same = same && P.q[g * 8 + l].kx == P.q[g * 8].kx && P.q[g * 8 + l].ky == P.q[g * 8].ky;
-		P.uniformK[g] = same ? 1 : 0;  // kx, ky fix kz
-	}
+	memset( P.ready, 0, sizeof( P.ready ) );
 	// traverse: nearer child first by the sign of ray 0 on the axis that separates the children most
 	const detail::TriangleFetch fetch{ verts, vertIdx };
 	struct Entry { uint32_t node, first, last; } stack[TINYBVH_MAX_DEPTH + 1];
@@ -6726,17 +6814,6 @@ template <> struct WideOps<8>
 #endif
 };
 #endif
-
-inline uint32_t LowestBit( uint32_t m )  // index of the lowest set bit; m != 0
-{
-#if defined( __GNUC__ ) || defined( __clang__ )
-	return (uint32_t)__builtin_ctz( m );
-#else
-	uint32_t i = 0;  // portable (MSVC compiles this to a bit scan)
-	while (!( m & 1 )) m >>= 1, i++;
-	return i;
-#endif
-}
 
 // Per-ray constants of the wide traversal: origin and reciprocal direction per axis, broadcast to W
 // lanes for the boxes and to 4 lanes (with D) for the triangle blocks; the near row of each axis.

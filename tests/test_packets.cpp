@@ -2,10 +2,13 @@
 // (in the documented order, ray (py*4+px)*16 + sy*4+sx) from outside and inside every shared scene
 // must give the same hits (bit-identical; where two triangles are hit at exactly the same t the
 // packet may report the other one, which the oracle must confirm); plus packets with preset tmax,
-// axis-parallel and NaN rays, different origins, custom geometry and an empty tree.
+// axis-parallel and NaN rays, different origins, custom geometry and an empty tree, and rays along
+// the edges of watertight grids (the prefilter's margin).
 #include <cmath>
 #include <limits>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "test_common.h"
 
@@ -226,6 +229,62 @@ TEST_F( PacketOdd, DifferentOriginsCustomGeometryAndEmptyTree )
 	ComparePacket( custom, tile, nullptr, tbt::Tolerance(), cc );
 	EXPECT_EQ( cc.failures, 0u ) << cc.first;
 	EXPECT_GT( cc.hits, 50u );
+}
+
+// Rays aimed at points on and beside the edges of tilted grids of triangles, small and far or large
+// and near, offset from an edge by 1e-7 to 1 of half a cell: the packet's float prefilter
+// (PacketRejects) sees these at the rounding limit of its edge functions. It may only skip a ray
+// that the exact test rejects too, so each ray must hit (the grids are watertight and every aim
+// point lies inside them) at the t of the single ray. (The prefilter without its margin failed
+// this: 3 of the 276480 rays missed.)
+TEST( PacketEdges, RaysAlongTheEdgesOfGrids )
+{
+	struct Setup { float distance, cell; };
+	const Setup setups[6] = { { 100.0f, 1e-3f }, { 1000.0f, 0.05f }, { 2.0f, 0.1f }, { 1.0f, 0.5f }, { 3.0f, 4.0f }, { 0.5f, 2.0f } };
+	const bvhvec3 eye( 3.0f, 5.0f, 7.0f ), dir = tinybvh::tinybvh_normalize( bvhvec3( 0.3f, 0.4f, 0.866f ) );
+	const bvhvec3 eu = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( dir, bvhvec3( 0.2f, 1, 0.1f ) ) );
+	const bvhvec3 ev = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( eu, dir + bvhvec3( 0.1f, 0, 0 ) ) );  // a tilted plane
+	// distance from the eye, cell size
+	const int cells = 18, packets = tbt::TestRayCount( 200000 ) < 100000 ? 60 : 180;
+	std::mt19937 rng( 2026 );
+	std::uniform_real_distribution<float> uni( 0, 1 );
+	size_t rays = 0, missed = 0, differ = 0;
+	for (const Setup& st : setups)
+	{
+		const bvhvec3 corner = eye + dir * st.distance - ( eu + ev ) * ( 0.5f * (float)cells * st.cell );
+		auto vertex = [&]( float i, float j ) { return corner + eu * ( i * st.cell ) + ev * ( j * st.cell ); };
+		std::vector<bvhvec4> tris;
+		for (int j = 0; j < cells; j++) for (int i = 0; i < cells; i++)
+		{
+			const bvhvec3 a = vertex( (float)i, (float)j ), b = vertex( (float)i + 1, (float)j ), c = vertex( (float)i + 1, (float)j + 1 ), d = vertex( (float)i, (float)j + 1 );
+			for (const bvhvec3& p : { a, b, c, a, c, d }) tris.push_back( bvhvec4( p, 0 ) );
+		}
+		BVH bvh;
+		bvh.Build( tris.data(), (uint32_t)tris.size() / 3 );
+		for (int k = 0; k < packets; k++)
+		{
+			Ray packet[256], single[256];
+			for (int r = 0; r < 256; r++)
+			{
+				// a point on a horizontal, vertical or diagonal edge of an inner cell (a vertex at
+				// times), moved off it by 10^-7 to 1 of half a cell
+				const float i = 1 + (float)( rng() % ( cells - 2 ) ), j = 1 + (float)( rng() % ( cells - 2 ) ), kind = (float)( rng() % 3 );
+				const float s = rng() % 4 == 0 ? (float)( rng() % 2 ) : uni( rng );
+				const float off = 0.5f * std::pow( 10.0f, -7 * uni( rng ) ), du = off * ( uni( rng ) - 0.5f ), dv = off * ( uni( rng ) - 0.5f );
+				const bvhvec3 aim = vertex( i + ( kind != 1 ? s : 0 ) + du, j + ( kind != 0 ? s : 0 ) + dv );
+				packet[r] = single[r] = Ray( eye, aim - eye );
+			}
+			bvh.Intersect256Rays( packet );
+			for (int r = 0; r < 256; r++)
+			{
+				bvh.Intersect( single[r] );
+				rays++, missed += single[r].hit.t >= 1e30f || packet[r].hit.t >= 1e30f;
+				differ += packet[r].hit.t != single[r].hit.t;  // (at one t, two triangles of an edge may tie)
+			}
+		}
+	}
+	EXPECT_EQ( missed, 0u ) << "of " << rays << " rays aimed inside closed grids";
+	EXPECT_EQ( differ, 0u ) << "of " << rays << " rays: the packet's hit differs from the single ray's";
 }
 
 } // namespace
