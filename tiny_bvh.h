@@ -5428,18 +5428,7 @@ template <class V> TINYBVH_INLINE uint32_t OctantOf( const V& rD )
 	return ( std::signbit( rD.x ) ? 1u : 0u ) | ( std::signbit( rD.y ) ? 2u : 0u ) | ( std::signbit( rD.z ) ? 4u : 0u );
 }
 
-template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q );
-// The per-ray constants of a valid ray (ValidRay); octant: OctantOf( rD ). TRIANGLES false: only
-// what the box tests read (a TLAS tests no triangles).
-template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE void FillQueryT( const V& O, const V& D, const V& rD, uint32_t octant, RayQueryT<R>& q )
-{
-	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
-	// Near slab by the sign bit (-0.0 behaves as a negative direction): min at 0..2, max at 4..6.
-	q.nx = ( octant & 1 ) << 2, q.ny = 1 + ( ( octant & 2 ) << 1 ), q.nz = 2 + ( octant & 4 );
-	if (TRIANGLES) FillTriangleQueryT( O, D, rD, q );
-}
-
-// The part of FillQueryT that only the triangle test reads (Intersect256Rays fills just this).
+// The watertight test's part of FillQueryT (Intersect256Rays fills just this).
 template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
 {
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
@@ -5449,6 +5438,16 @@ template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, 
 	if (Axis( D, q.kz ) < 0) std::swap( q.kx, q.ky );  // keep the winding, as the paper does
 	q.sz = Axis( rD, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
 	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
+}
+
+// The per-ray constants of a valid ray (ValidRay); octant: OctantOf( rD ). TRIANGLES false: only
+// what the box tests read (a TLAS tests no triangles).
+template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE void FillQueryT( const V& O, const V& D, const V& rD, uint32_t octant, RayQueryT<R>& q )
+{
+	q.ox = O.x, q.oy = O.y, q.oz = O.z, q.rx = rD.x, q.ry = rD.y, q.rz = rD.z;
+	// Near slab by the sign bit (-0.0 behaves as a negative direction): min at 0..2, max at 4..6.
+	q.nx = ( octant & 1 ) << 2, q.ny = 1 + ( ( octant & 2 ) << 1 ), q.nz = 2 + ( octant & 4 );
+	if (TRIANGLES) FillTriangleQueryT( O, D, rD, q );
 }
 
 template <class R, class V, bool TRIANGLES = true> TINYBVH_INLINE bool SetupQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )

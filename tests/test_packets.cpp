@@ -239,12 +239,11 @@ TEST_F( PacketOdd, DifferentOriginsCustomGeometryAndEmptyTree )
 // this: 3 of the 276480 rays missed.)
 TEST( PacketEdges, RaysAlongTheEdgesOfGrids )
 {
-	struct Setup { float distance, cell; };
+	struct Setup { float distance, cell; };  // from the eye; the size of a grid cell
 	const Setup setups[6] = { { 100.0f, 1e-3f }, { 1000.0f, 0.05f }, { 2.0f, 0.1f }, { 1.0f, 0.5f }, { 3.0f, 4.0f }, { 0.5f, 2.0f } };
 	const bvhvec3 eye( 3.0f, 5.0f, 7.0f ), dir = tinybvh::tinybvh_normalize( bvhvec3( 0.3f, 0.4f, 0.866f ) );
 	const bvhvec3 eu = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( dir, bvhvec3( 0.2f, 1, 0.1f ) ) );
 	const bvhvec3 ev = tinybvh::tinybvh_normalize( tinybvh::tinybvh_cross( eu, dir + bvhvec3( 0.1f, 0, 0 ) ) );  // a tilted plane
-	// distance from the eye, cell size
 	const int cells = 18, packets = tbt::TestRayCount( 200000 ) < 100000 ? 60 : 180;
 	std::mt19937 rng( 2026 );
 	std::uniform_real_distribution<float> uni( 0, 1 );
@@ -268,7 +267,8 @@ TEST( PacketEdges, RaysAlongTheEdgesOfGrids )
 			{
 				// a point on a horizontal, vertical or diagonal edge of an inner cell (a vertex at
 				// times), moved off it by 10^-7 to 1 of half a cell
-				const float i = 1 + (float)( rng() % ( cells - 2 ) ), j = 1 + (float)( rng() % ( cells - 2 ) ), kind = (float)( rng() % 3 );
+				const float i = 1 + (float)( rng() % ( cells - 2 ) ), j = 1 + (float)( rng() % ( cells - 2 ) );
+				const uint32_t kind = rng() % 3;  // 0: along u, 1: along v, 2: the diagonal
 				const float s = rng() % 4 == 0 ? (float)( rng() % 2 ) : uni( rng );
 				const float off = 0.5f * std::pow( 10.0f, -7 * uni( rng ) ), du = off * ( uni( rng ) - 0.5f ), dv = off * ( uni( rng ) - 0.5f );
 				const bvhvec3 aim = vertex( i + ( kind != 1 ? s : 0 ) + du, j + ( kind != 0 ? s : 0 ) + dv );
