@@ -45,7 +45,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [convert.gpu]   converters into the GPU layouts (conservative quantisation); BVH8_CWBVH Save / Load
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit (also
-                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH)
+                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH); BVH and BVH_SoA step two levels at a time
     [trav.packet]   BVH::Intersect256Rays
     [trav.soa]      BVH_SoA::Intersect / IsOccluded
     [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
@@ -121,7 +121,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH::BuildHQ(...)                the four Build overloads: SBVH spatial splits; set hqbvhbins, hqHalfBins, hqSlack
     BVH::useFullSweep = true         Build then uses the exact full-sweep SAH (the quality baseline; slower)
     BVH::refittable                  false after BuildHQ (leaves hold clipped triangle parts)
-    BVH::Intersect(ray)              closest hit into ray.hit; returns the number of nodes visited
+    BVH::Intersect(ray)              closest hit into ray.hit; returns the traversal steps (see Intersect)
     BVH::IsOccluded(ray)             any hit with 0 < t < ray.hit.t
     BVH::Intersect256Rays(rays)      256 rays, one origin, (py*4+px)*16 + sy*4+sx order: packet traversal
     BVH_SoA::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Refit / Optimize / Save / Load
@@ -613,7 +613,9 @@ public:
 #endif
 
 	/// Closest hit: updates ray.hit when a primitive is hit at 0 < t < ray.hit.t. Returns the number
-	/// of nodes visited (a traversal cost figure). Thread-safe: many threads may trace one BVH.
+	/// of traversal steps, a cost figure: nodes visited; with SSE a step from an interior node tests
+	/// the two levels below it, so about half the nodes of the tree's depth (BVH_SoA counts the same
+	/// steps on the same tree). Thread-safe: many threads may trace one BVH.
 	int32_t Intersect( Ray& ray ) const;
 	/// True if any primitive is hit at 0 < t < ray.hit.t.
 	bool IsOccluded( const Ray& ray ) const;
@@ -1415,6 +1417,7 @@ private:
 #include <algorithm>
 #include <limits>
 #include <type_traits>
+#include <utility>
 
 #if !defined( TINYBVH_NO_SIMD ) && ( defined( __SSE2__ ) || defined( _M_X64 ) || ( defined( _M_IX86_FP ) && _M_IX86_FP >= 2 ) )
 #define TINYBVH_SSE 1
@@ -5570,20 +5573,37 @@ TINYBVH_INLINE float BoxEntryT( const bvhvec3& bmin, const bvhvec3& bmax, const 
 	return ( tnear <= tfar && tnear < tmax ) ? tnear : Miss<float>();
 }
 
-// The test on per-axis vectors whose lanes are already [near 1, far 1, near 2, far 2]. A missed
-// child gets kMiss by a blend, not a branch per child (callgrind, samurai_monastry, the bench's
-// primary / shadow rays: 3.3% / 5.0% fewer instructions per BVH ray; the same time for those coherent
-// rays, whose branches were predicted, and 2% less for diffuse rays).
-TINYBVH_INLINE void BoxPairNearFar( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
+// The best hit so far as the pair tests take it: [0, -tmax, 0, -tmax], where their running max
+// starts. The pair trees (BVH, BVH_SoA) declare it as their Limit, and TraverseTree remakes it only
+// when a hit lowers tmax, not per node (A/B, the bench's primary rays: BVH::Intersect 2% faster).
+struct PairLimit
+{
+	__m128 v;
+	explicit PairLimit( float tmax ) : v( _mm_setr_ps( 0, -tmax, 0, -tmax ) ) {}
+};
+
+// The test on per-axis vectors whose lanes are already [near 1, far 1, near 2, far 2]: returns
+// [entry 1, -exit 1, entry 2, -exit 2]; hit is all ones in both lanes of a child entered.
+TINYBVH_INLINE __m128 PairEntries( const __m128 axis[3], const RayQuery& q, const PairLimit& limit, __m128& hit )
 {
 	const __m128 tx = _mm_mul_ps( _mm_sub_ps( axis[0], q.o4[0] ), q.r4[0] );
 	const __m128 ty = _mm_mul_ps( _mm_sub_ps( axis[1], q.o4[1] ), q.r4[1] );
 	const __m128 tz = _mm_mul_ps( _mm_sub_ps( axis[2], q.o4[2] ), q.r4[2] );
 	// _mm_max_ps returns its second operand when either is NaN: a NaN slab distance (origin on the
 	// plane of a zero direction component) must meet an operand that is never NaN, hence this order.
-	const __m128 m = _mm_max_ps( tz, _mm_max_ps( ty, _mm_max_ps( tx, _mm_setr_ps( 0, -tmax, 0, -tmax ) ) ) );
-	const __m128 flipped = _mm_xor_ps( _mm_shuffle_ps( m, m, _MM_SHUFFLE( 2, 3, 0, 1 ) ), _mm_set1_ps( -0.0f ) );
-	const __m128 d = SelectSSE( _mm_set1_ps( kMiss ), m, _mm_cmple_ps( m, flipped ) );  // lanes 0, 2: entries
+	const __m128 m = _mm_max_ps( tz, _mm_max_ps( ty, _mm_max_ps( tx, limit.v ) ) );
+	hit = _mm_cmple_ps( m, _mm_xor_ps( _mm_shuffle_ps( m, m, _MM_SHUFFLE( 2, 3, 0, 1 ) ), _mm_set1_ps( -0.0f ) ) );
+	return m;
+}
+// The entry distances of both children, kMiss where missed: by a blend, not a branch per child
+// (callgrind, samurai_monastry, the bench's primary / shadow rays: 3.3% / 5.0% fewer instructions
+// per BVH ray; the same time for those coherent rays, whose branches were predicted, and 2% less
+// for diffuse rays).
+TINYBVH_INLINE void BoxPairNearFar( const __m128 axis[3], const RayQuery& q, const PairLimit& limit, float& d1, float& d2 )
+{
+	__m128 hit;
+	const __m128 m = PairEntries( axis, q, limit, hit );
+	const __m128 d = SelectSSE( _mm_set1_ps( kMiss ), m, hit );  // lanes 0, 2: entries
 	d1 = _mm_cvtss_f32( d ), d2 = _mm_cvtss_f32( _mm_movehl_ps( d, d ) );
 }
 
@@ -5598,18 +5618,18 @@ template <uint32_t OCT, int A> TINYBVH_INLINE __m128 NearFar( const __m128 v, co
 	}
 }
 
-// On per-axis vectors [min1, max1, min2, max2]: BVH_SoA stores its nodes in this form.
-template <uint32_t OCT> TINYBVH_INLINE void BoxPairAxes( const __m128 axis[3], const RayQuery& q, const float tmax, float& d1, float& d2 )
+// On per-axis vectors [min1, max1, min2, max2], the form BVH_SoA stores its nodes in: in near / far
+// order.
+template <uint32_t OCT> TINYBVH_INLINE void NearFarAxes( const float* xxxx, const float* yyyy, const float* zzzz, const RayQuery& q, __m128 nearFar[3] )
 {
-	const __m128 nearFar[3] = { NearFar<OCT, 0>( axis[0], q ), NearFar<OCT, 1>( axis[1], q ), NearFar<OCT, 2>( axis[2], q ) };
-	BoxPairNearFar( nearFar, q, tmax, d1, d2 );
+	nearFar[0] = NearFar<OCT, 0>( _mm_load_ps( xxxx ), q ), nearFar[1] = NearFar<OCT, 1>( _mm_load_ps( yyyy ), q ), nearFar[2] = NearFar<OCT, 2>( _mm_load_ps( zzzz ), q );
 }
 
 // A BVH sibling pair, transposed to per-axis vectors; the octant being known, the transpose's last
 // shuffle puts the near plane first (one instruction, the same count as without the swap).
-template <uint32_t OCT> TINYBVH_INLINE void BoxPair( const BVH::BVHNode* pair, const RayQuery& q, const float tmax, float& d1, float& d2 )
+template <uint32_t OCT> TINYBVH_INLINE void NearFarAxes( const BVH::BVHNode* pair, __m128 nearFar[3] )
 {
-	static_assert( OCT < kAnyOctant, "BoxPair is instantiated per octant (WithOctant)" );
+	static_assert( OCT < kAnyOctant, "a BVH pair is read per octant (WithOctant)" );
 	const float* p = &pair->aabbMin.x;
 	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
 	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );  // [min x, max x, min y, max y]
@@ -5617,8 +5637,7 @@ template <uint32_t OCT> TINYBVH_INLINE void BoxPair( const BVH::BVHNode* pair, c
 	constexpr int X = OCT & 1 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
 	constexpr int Y = OCT & 2 ? _MM_SHUFFLE( 2, 3, 2, 3 ) : _MM_SHUFFLE( 3, 2, 3, 2 );
 	constexpr int Z = OCT & 4 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
-	const __m128 nearFar[3] = { _mm_shuffle_ps( ab0, cd0, X ), _mm_shuffle_ps( ab0, cd0, Y ), _mm_shuffle_ps( ab1, cd1, Z ) };
-	BoxPairNearFar( nearFar, q, tmax, d1, d2 );
+	nearFar[0] = _mm_shuffle_ps( ab0, cd0, X ), nearFar[1] = _mm_shuffle_ps( ab0, cd0, Y ), nearFar[2] = _mm_shuffle_ps( ab1, cd1, Z );
 }
 #endif
 
@@ -5706,6 +5725,13 @@ template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry*
 // Children per node of a Tree: its Width where it declares one, else 2.
 template <class Tree, class = void> struct TreeWidth { static constexpr uint32_t value = 2; };
 template <class Tree> struct TreeWidth<Tree, std::void_t<decltype( Tree::Width )>> { static constexpr uint32_t value = Tree::Width; };
+// What a binary Tree's box tests take for the best hit so far: its Limit where it declares one
+// (made from tmax), else tmax.
+template <class Tree, class R, class = void> struct LimitOf { typedef R type; };
+template <class Tree, class R> struct LimitOf<Tree, R, std::void_t<typename Tree::Limit>> { typedef typename Tree::Limit type; };
+// True for a Tree that steps two levels at a time (see TwoLevels below): it declares TwoLevel.
+template <class Tree, class = void> struct StepsTwoLevels : std::false_type {};
+template <class Tree> struct StepsTwoLevels<Tree, std::void_t<decltype( Tree::TwoLevel )>> : std::true_type {};
 
 // Forced inline: each instantiation has one caller (its lambda is unique), which then compiles the
 // query set-up, the loop and the primitive test as one function (callgrind, 640 x 400 primary rays:
@@ -5723,12 +5749,15 @@ TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tma
 	Ref node;
 	if (!tree.Root( q, tmax, node )) return 1;
 	// The stack keeps each pushed node's entry distance: closest-hit queries skip popped nodes that
-	// start beyond the best hit found since they were pushed. A level leaves at most Width - 1
-	// entries (Width pushed, one popped); no tree is deeper than TINYBVH_MAX_DEPTH.
+	// start beyond the best hit found since they were pushed. A step leaves at most Width - 1
+	// entries (Width pushed, one popped) and descends at least one level; no tree is deeper than
+	// TINYBVH_MAX_DEPTH.
 	constexpr uint32_t W = TreeWidth<Tree>::value;
 	struct Entry { Ref node; R dist; } stack[TINYBVH_MAX_DEPTH * ( W - 1 ) + 1];
 	uint32_t sp = 0;
 	int32_t steps = 0;
+	typedef typename LimitOf<Tree, R>::type Limit;
+	Limit limit( tmax );
 	while (true)
 	{
 		steps++;
@@ -5739,11 +5768,16 @@ TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tma
 			{
 				found = true;
 				if (ANY_HIT) return steps;
+				limit = Limit( tmax );
 			}
 			if (!Pop( stack, sp, node, tmax )) break;
 			continue;
 		}
-		if constexpr (W > 2)  // descend, wide: the children entered sorted onto the stack, the nearest popped
+		if constexpr (StepsTwoLevels<Tree>::value)  // descend two levels: the tree picks the node, pushes the rest
+		{
+			if (!tree.template Enter<!ANY_HIT>( node, q, limit, [&]( Ref c, R d ) { stack[sp++] = { c, d }; } ) && !Pop( stack, sp, node, tmax )) break;
+		}
+		else if constexpr (W > 2)  // descend, wide: the children entered sorted onto the stack, the nearest popped
 		{
 			const uint32_t base = sp;
 			tree.Children( node, q, tmax, [&]( Ref c, R d ) {
@@ -5757,7 +5791,7 @@ TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tma
 		{
 			Ref c1, c2;  // descend
 			R d1, d2;
-			tree.Children( node, q, tmax, c1, d1, c2, d2 );
+			tree.Children( node, q, limit, c1, d1, c2, d2 );
 			if (d2 < d1) std::swap( d1, d2 ), std::swap( c1, c2 );
 			if (d1 == Miss<R>())  // pop
 			{
@@ -5806,14 +5840,100 @@ template <class Node, class R, class Query, class Links = PairLinks> struct Bina
 	}
 };
 typedef BinaryTree<BVH_Verbose::BVHNode, float, RayQuery, VerboseLinks> VerboseTree;
-// The BVH, for rays of octant OCT (see WithOctant): with SSE both children of the pair in one test.
+
+#if TINYBVH_SSE
+// Two levels per step (BVH and BVH_SoA, with SSE). From an interior node the loop tests the boxes one
+// level further down: each child's two children, or the child itself where it is a leaf. Up to four
+// boxes, in two pair tests; the children's own boxes are not tested (a box lies inside its parent's,
+// so that test would cull nothing more). Half the steps, and half the decisions of where to go next.
+// The entered slots, a 4-bit mask, pick a case of a switch that knows which slots it reads, so the
+// next node comes out of predicted branches: the processor runs on into it while the box tests
+// complete. Through the data (a bit scan, then the child at that index, as in TraverseWide) it could
+// not. Measured, A/B against the one-level loop on the bench's primary rays (bunny, samurai_monastry):
+// two levels with a bit scan 0.66-0.79x its speed; with this switch 1.07-1.12x.
+// Slots 0, 1: the children of the first child, or (a leaf) that child in slot 0; slots 2, 3: those
+// of the second, or it in slot 3. A leaf child's box is read from the pair it is in, with the other
+// slot of that pair masked off.
+constexpr uint32_t SlotCount( uint32_t mask ) { return ( mask & 1 ) + ( mask >> 1 & 1 ) + ( mask >> 2 & 1 ) + ( mask >> 3 & 1 ); }
+constexpr uint32_t NthSlot( uint32_t mask, uint32_t n )  // the slot of the n-th set bit
+{
+	uint32_t s = 0;
+	while (!( mask >> s & 1 ) || n-- > 0) s++;
+	return s;
+}
+template <uint32_t S> TINYBVH_INLINE float SlotEntry( const __m128 lo, const __m128 hi )  // lanes 0, 2 of PairEntries
+{
+	const __m128 m = S < 2 ? lo : hi;
+	return _mm_cvtss_f32( S & 1 ? _mm_movehl_ps( m, m ) : m );
+}
+// The slots of MASK: the nearest (any, for any hit: !SORTED) becomes node, the others are pushed,
+// farthest first. Sorted by compare-exchanges on branches (see above).
+template <bool SORTED, uint32_t MASK, class Ref, class Push, size_t... I>
+TINYBVH_INLINE void EnterSlots( const Ref* slot, const __m128 lo, const __m128 hi, Ref& node, Push& push, std::index_sequence<I...> )
+{
+	constexpr uint32_t N = sizeof...( I );
+	Ref c[N] = { slot[NthSlot( MASK, I )]... };
+	float d[N] = { SlotEntry<NthSlot( MASK, I )>( lo, hi )... };
+	if constexpr (SORTED && N == 2)
+	{
+		if (d[1] < d[0]) push( c[0], d[0] ), node = c[1];
+		else push( c[1], d[1] ), node = c[0];
+		return;
+	}
+	auto order = [&]( uint32_t a, uint32_t b ) { if (d[b] < d[a]) std::swap( d[a], d[b] ), std::swap( c[a], c[b] ); };
+	if (SORTED && N == 3) order( 0, 1 ), order( 1, 2 ), order( 0, 1 );
+	if (SORTED && N == 4) order( 0, 1 ), order( 2, 3 ), order( 0, 2 ), order( 1, 3 ), order( 1, 2 );
+	for (uint32_t i = N - 1; i > 0; i--) push( c[i], d[i] );
+	node = c[0];
+}
+// c ? a : b without a branch: which pair a step reads depends on whether a child is a leaf, and
+// near the leaves that follows no pattern a branch predictor could learn.
+TINYBVH_INLINE uint32_t Choose( bool c, uint32_t a, uint32_t b ) { return b ^ ( ( a ^ b ) & ( 0u - (uint32_t)c ) ); }
+// The step: the two pairs as near / far axes (NearFarAxes) and the references of their four
+// slots; valid: the slots that hold a box. False when no slot is entered.
+template <bool SORTED, class Ref, class Push> TINYBVH_INLINE bool EnterSlots( const __m128 pairLo[3], const __m128 pairHi[3], const uint32_t valid,
+	const Ref* slot, const RayQuery& q, const PairLimit& limit, Ref& node, Push& push )
+{
+	__m128 hitLo, hitHi;
+	const __m128 lo = PairEntries( pairLo, q, limit, hitLo ), hi = PairEntries( pairHi, q, limit, hitHi );
+	const uint32_t mask = (uint32_t)_mm_movemask_ps( _mm_shuffle_ps( hitLo, hitHi, _MM_SHUFFLE( 2, 0, 2, 0 ) ) ) & valid;
+	auto enter = [&]( auto m ) {
+		constexpr uint32_t M = decltype( m )::value;
+		EnterSlots<SORTED, M>( slot, lo, hi, node, push, std::make_index_sequence<SlotCount( M )>() );
+		return true;
+	};
+	using std::integral_constant;
+	switch (mask)
+	{
+	case 1: return enter( integral_constant<uint32_t, 1>() );    case 2: return enter( integral_constant<uint32_t, 2>() );
+	case 3: return enter( integral_constant<uint32_t, 3>() );    case 4: return enter( integral_constant<uint32_t, 4>() );
+	case 5: return enter( integral_constant<uint32_t, 5>() );    case 6: return enter( integral_constant<uint32_t, 6>() );
+	case 7: return enter( integral_constant<uint32_t, 7>() );    case 8: return enter( integral_constant<uint32_t, 8>() );
+	case 9: return enter( integral_constant<uint32_t, 9>() );    case 10: return enter( integral_constant<uint32_t, 10>() );
+	case 11: return enter( integral_constant<uint32_t, 11>() );  case 12: return enter( integral_constant<uint32_t, 12>() );
+	case 13: return enter( integral_constant<uint32_t, 13>() );  case 14: return enter( integral_constant<uint32_t, 14>() );
+	case 15: return enter( integral_constant<uint32_t, 15>() );
+	default: return false;
+	}
+}
+#endif
+
+// The BVH, for rays of octant OCT (see WithOctant): with SSE two levels per step (above).
 template <uint32_t OCT> struct BVHTreeT : BinaryTree<BVH::BVHNode, float, RayQuery>
 {
 #if TINYBVH_SSE
-	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	typedef PairLimit Limit;
+	static constexpr bool TwoLevel = true;
+	static constexpr uint32_t Width = 4;  // for the stack: up to 3 entries per step
+	template <bool SORTED, class Push> TINYBVH_INLINE bool Enter( Ref& node, const RayQuery& q, const Limit& limit, Push&& push ) const
 	{
-		c1 = nodes[r].leftFirst, c2 = c1 + 1;
-		BoxPair<OCT>( nodes + c1, q, tmax, d1, d2 );
+		const uint32_t first = nodes[node].leftFirst;  // the children
+		const bool aInner = nodes[first].triCount == 0, bInner = nodes[first + 1].triCount == 0;
+		const uint32_t a = Choose( aInner, nodes[first].leftFirst, first ), b = Choose( bInner, nodes[first + 1].leftFirst, first );  // the pairs read
+		const Ref slot[4] = { a, a + 1, b, b + 1 };
+		__m128 lo[3], hi[3];
+		NearFarAxes<OCT>( nodes + a, lo ), NearFarAxes<OCT>( nodes + b, hi );
+		return EnterSlots<SORTED>( lo, hi, 1u + 2u * aInner + ( 8u | 4u * bInner ), slot, q, limit, node, push );
 	}
 #endif
 };
@@ -6431,19 +6551,30 @@ template <uint32_t OCT> struct SoATreeT  // for rays of octant OCT (see WithOcta
 	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = { 0, rootCount }; return BoxEntry( *root, q, tmax ) != kMiss; }
 	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = r.index, count = r.count; return count > 0; }
 	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+#if TINYBVH_SSE
+	typedef PairLimit Limit;
+	static constexpr bool TwoLevel = true;  // as the BVH: see EnterSlots
+	static constexpr uint32_t Width = 4;
+	template <bool SORTED, class Push> TINYBVH_INLINE bool Enter( Ref& node, const RayQuery& q, const Limit& limit, Push&& push ) const
+	{
+		const BVH_SoA::BVHNode& n = nodes[node.index];
+		const bool aInner = n.count[0] == 0, bInner = n.count[1] == 0;
+		const BVH_SoA::BVHNode &a = nodes[Choose( aInner, n.child[0], node.index )], &b = nodes[Choose( bInner, n.child[1], node.index )];  // the pairs read
+		const Ref slot[4] = { { a.child[0], a.count[0] }, { a.child[1], a.count[1] }, { b.child[0], b.count[0] }, { b.child[1], b.count[1] } };
+		__m128 lo[3], hi[3];
+		NearFarAxes<OCT>( a.xxxx, a.yyyy, a.zzzz, q, lo ), NearFarAxes<OCT>( b.xxxx, b.yyyy, b.zzzz, q, hi );
+		return EnterSlots<SORTED>( lo, hi, 1u + 2u * aInner + ( 8u | 4u * bInner ), slot, q, limit, node, push );
+	}
+#else
 	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
 	{
 		const BVH_SoA::BVHNode& n = nodes[r.index];
 		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
-#if TINYBVH_SSE
-		const __m128 axis[3] = { _mm_load_ps( n.xxxx ), _mm_load_ps( n.yyyy ), _mm_load_ps( n.zzzz ) };
-		BoxPairAxes<OCT>( axis, q, tmax, d1, d2 );
-#else
 		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
 		const float b2[8] = { n.xxxx[2], n.yyyy[2], n.zzzz[2], 0, n.xxxx[3], n.yyyy[3], n.zzzz[3], 0 };
 		d1 = BoxEntryT( b1, q, tmax ), d2 = BoxEntryT( b2, q, tmax );
-#endif
 	}
+#endif
 };
 
 } // namespace detail
