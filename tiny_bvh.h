@@ -5384,7 +5384,7 @@ template <class R> struct RayQueryT
 struct RayQuery : RayQueryT<float>
 {
 #if TINYBVH_SSE
-	__m128 o4[3], r4[3];  // BoxPair: origin and reciprocal per axis
+	__m128 o4[3], r4[3];  // PairEntries: origin and reciprocal per axis
 #endif
 };
 
@@ -5484,7 +5484,7 @@ template <bool TRIANGLES = true> TINYBVH_INLINE bool SetupQuery( const Ray& ray,
 	const __m128 O = _mm_castsi128_ps( o ), rD = _mm_loadu_ps( &ray.rD.x ), farSign = _mm_setr_ps( 1, -1.0000006f, 1, -1.0000006f );
 	FillQueryT<float, bvhvec3, TRIANGLES>( ray.O, ray.D, ray.rD, RayOctant( ray ), q );
 	// Lanes hold [near 1, far 1, near 2, far 2] of a child pair; far lanes are negated and widened
-	// (see BoxPair), so one running max yields both the entries and the exits.
+	// (see PairEntries), so one running max yields both the entries and the exits.
 	q.o4[0] = _mm_shuffle_ps( O, O, 0x00 ), q.r4[0] = _mm_mul_ps( _mm_shuffle_ps( rD, rD, 0x00 ), farSign );
 	q.o4[1] = _mm_shuffle_ps( O, O, 0x55 ), q.r4[1] = _mm_mul_ps( _mm_shuffle_ps( rD, rD, 0x55 ), farSign );
 	q.o4[2] = _mm_shuffle_ps( O, O, 0xaa ), q.r4[2] = _mm_mul_ps( _mm_shuffle_ps( rD, rD, 0xaa ), farSign );
@@ -5594,17 +5594,6 @@ TINYBVH_INLINE __m128 PairEntries( const __m128 axis[3], const RayQuery& q, cons
 	const __m128 m = _mm_max_ps( tz, _mm_max_ps( ty, _mm_max_ps( tx, limit.v ) ) );
 	hit = _mm_cmple_ps( m, _mm_xor_ps( _mm_shuffle_ps( m, m, _MM_SHUFFLE( 2, 3, 0, 1 ) ), _mm_set1_ps( -0.0f ) ) );
 	return m;
-}
-// The entry distances of both children, kMiss where missed: by a blend, not a branch per child
-// (callgrind, samurai_monastry, the bench's primary / shadow rays: 3.3% / 5.0% fewer instructions
-// per BVH ray; the same time for those coherent rays, whose branches were predicted, and 2% less
-// for diffuse rays).
-TINYBVH_INLINE void BoxPairNearFar( const __m128 axis[3], const RayQuery& q, const PairLimit& limit, float& d1, float& d2 )
-{
-	__m128 hit;
-	const __m128 m = PairEntries( axis, q, limit, hit );
-	const __m128 d = SelectSSE( _mm_set1_ps( kMiss ), m, hit );  // lanes 0, 2: entries
-	d1 = _mm_cvtss_f32( d ), d2 = _mm_cvtss_f32( _mm_movehl_ps( d, d ) );
 }
 
 template <uint32_t OCT, int A> TINYBVH_INLINE __m128 NearFar( const __m128 v, const RayQuery& q )
@@ -5729,7 +5718,7 @@ template <class Tree> struct TreeWidth<Tree, std::void_t<decltype( Tree::Width )
 // (made from tmax), else tmax.
 template <class Tree, class R, class = void> struct LimitOf { typedef R type; };
 template <class Tree, class R> struct LimitOf<Tree, R, std::void_t<typename Tree::Limit>> { typedef typename Tree::Limit type; };
-// True for a Tree that steps two levels at a time (see TwoLevels below): it declares TwoLevel.
+// True for a Tree that steps two levels at a time (see EnterSlots): it declares TwoLevel.
 template <class Tree, class = void> struct StepsTwoLevels : std::false_type {};
 template <class Tree> struct StepsTwoLevels<Tree, std::void_t<decltype( Tree::TwoLevel )>> : std::true_type {};
 
@@ -5850,7 +5839,7 @@ typedef BinaryTree<BVH_Verbose::BVHNode, float, RayQuery, VerboseLinks> VerboseT
 // next node comes out of predicted branches: the processor runs on into it while the box tests
 // complete. Through the data (a bit scan, then the child at that index, as in TraverseWide) it could
 // not. Measured, A/B against the one-level loop on the bench's primary rays (bunny, samurai_monastry):
-// two levels with a bit scan 0.66-0.79x its speed; with this switch 1.07-1.12x.
+// two levels with a bit scan 0.66-0.79x its speed; with this switch 1.06-1.12x.
 // Slots 0, 1: the children of the first child, or (a leaf) that child in slot 0; slots 2, 3: those
 // of the second, or it in slot 3. A leaf child's box is read from the pair it is in, with the other
 // slot of that pair masked off.
@@ -6111,7 +6100,7 @@ bool BVH::IsOccluded( const Ray& ray ) const
 // last). A box the whole packet misses is skipped after one interval-arithmetic test (Boulos et al.
 // 2006, "Geometric and Arithmetic Culling Methods for Entire Ray Packets"), else the rays are tested
 // 8 at a time (AVX; one at a time without it). Same hits as 256 Intersect calls: every per-ray box
-// test accepts at least what BoxEntry / BoxPair accept, and every hit is decided by the same
+// test accepts at least what BoxEntry / PairEntries accept, and every hit is decided by the same
 // watertight IntersectTriangle with the ray's own RayQuery; the 8-wide float test in front of it
 // only skips rays that certainly miss a triangle (see PacketRejects). The triangle test's per-ray
 // constants are made for a group of 8 when it first reaches a leaf. Invalid rays (NaN, zero
@@ -6137,7 +6126,7 @@ struct alignas( 64 ) Packet256
 };
 
 // Exit widening of the packet's box test: accepts everything BoxEntry (1.0000004 after the product)
-// and BoxPair (1.0000006 on rD before it) accept, with a rounding error to spare.
+// and PairEntries (1.0000006 on rD before it) accept, with a rounding error to spare.
 static const float kPacketWiden = 1.000001f;
 
 // Interval arithmetic over the packet: every ray's entry is at least the largest lower bound of
