@@ -45,7 +45,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [convert.gpu]   converters into the GPU layouts (conservative quantisation); BVH8_CWBVH Save / Load
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit (also
-                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH); BVH and BVH_SoA step two levels at a time
+                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH); with SSE, BVH and BVH_SoA step two levels at a time
     [trav.packet]   BVH::Intersect256Rays
     [trav.soa]      BVH_SoA::Intersect / IsOccluded
     [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
@@ -85,7 +85,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
 
     Defined by this header: TINY_BVH_VERSION_MAJOR/MINOR/SUB, TINYBVH_FILE_VERSION (on-disk format of
     Save/Load, independent of the library version), TINYBVH_MAX_DEPTH (64: no builder makes a deeper
-    tree, so a 64-entry traversal stack never overflows), TINYBVH_IMPLEMENTATION_DONE (guards against
+    tree, so the traversal stacks sized from it never overflow), TINYBVH_IMPLEMENTATION_DONE (guards against
     a second copy of the implementation), the defaults of the macros above, and internal ones that
     are undefined again at the end of the header: TINYBVH_ALIGNED, TINYBVH_SSE, TINYBVH_AVX2,
     TINYBVH_INLINE (forced inlining of the hot triangle test, from [trav.common] on) (and
@@ -614,8 +614,9 @@ public:
 
 	/// Closest hit: updates ray.hit when a primitive is hit at 0 < t < ray.hit.t. Returns the number
 	/// of traversal steps, a cost figure: nodes visited; with SSE a step from an interior node tests
-	/// the two levels below it, so about half the nodes of the tree's depth (BVH_SoA counts the same
-	/// steps on the same tree). Thread-safe: many threads may trace one BVH.
+	/// the two levels below it, so about half the nodes a one-level walk visits (BVH_SoA counts the
+	/// same steps on the same tree; a TLAS adds its BLASes' steps). Thread-safe: many threads may
+	/// trace one BVH.
 	int32_t Intersect( Ray& ray ) const;
 	/// True if any primitive is hit at 0 < t < ray.hit.t.
 	bool IsOccluded( const Ray& ray ) const;
@@ -975,7 +976,7 @@ public:
 	/// Converts source (copied into bvh first unless it is bvh itself). False (LastError) when out
 	/// of memory; the layout is then empty and every ray misses.
 	bool ConvertFrom( const BVH& source );
-	/// Closest hit, the same answer as bvh.Intersect; returns the number of nodes visited.
+	/// Closest hit, the same answer as bvh.Intersect; returns the same traversal steps as it.
 	int32_t Intersect( Ray& ray ) const;
 	bool IsOccluded( const Ray& ray ) const;
 	/// After the vertices moved (same triangles, same order): bvh.Refit() and convert again. False
@@ -5541,11 +5542,6 @@ TINYBVH_INLINE float BoxEntry( const BVH::BVHNode& node, const RayQuery& q, cons
 constexpr uint32_t kAnyOctant = 8;
 
 #if TINYBVH_SSE
-// BoxEntry for both children of a pair at once (they are adjacent: 64 bytes). The four boxes are
-// transposed to per-axis vectors [min1, max1, min2, max2]; where D is negative the min/max lanes are
-// swapped, so lanes 0, 2 are near planes and lanes 1, 3 far planes. Far distances are negated, so a
-// single max over the axes (NaNs dropped: _mm_max_ps returns its second operand on NaN) gives
-// [entry1, -exit1, entry2, -exit2]; a child is hit where its entry <= its exit.
 TINYBVH_INLINE __m128 SelectSSE( __m128 a, __m128 b, __m128 mask )
 {
 #if defined( __SSE4_1__ ) || defined( __AVX__ )
@@ -5582,8 +5578,11 @@ struct PairLimit
 	explicit PairLimit( float tmax ) : v( _mm_setr_ps( 0, -tmax, 0, -tmax ) ) {}
 };
 
-// The test on per-axis vectors whose lanes are already [near 1, far 1, near 2, far 2]: returns
-// [entry 1, -exit 1, entry 2, -exit 2]; hit is all ones in both lanes of a child entered.
+// BoxEntry for both boxes of a pair at once (siblings are adjacent: 64 bytes), on per-axis vectors
+// whose lanes are [near 1, far 1, near 2, far 2] (NearFarAxes: where D is negative the min / max
+// lanes are swapped). Far distances are negated, so a single max over the axes (NaNs dropped:
+// _mm_max_ps returns its second operand on NaN) gives [entry 1, -exit 1, entry 2, -exit 2]; a box is
+// hit where its entry <= its exit: hit is all ones in both lanes of a box entered.
 TINYBVH_INLINE __m128 PairEntries( const __m128 axis[3], const RayQuery& q, const PairLimit& limit, __m128& hit )
 {
 	const __m128 tx = _mm_mul_ps( _mm_sub_ps( axis[0], q.o4[0] ), q.r4[0] );
@@ -5700,8 +5699,13 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 //   Leaf( ref, first, count )   true for a leaf over the primitive references first .. first + count
 //   Prim( i )                   the primitive of reference i
 //   Children( ref, q, tmax, c1, d1, c2, d2 )  both children with their entry distances (Miss<R>())
-//   Width                       only in a wide tree: children per node (> 2); its Children( ref, q,
+//   Width                       in a wide tree: children per node (> 2); its Children( ref, q,
 //                               tmax, push ) calls push( child, entry distance ) for each child entered
+//   TwoLevel                    true in a tree that steps two levels (BVH, BVH_SoA with SSE; see
+//                               EnterSlots): instead of Children, Enter<SORTED>( ref, q, limit, push )
+//                               sets ref to the nearest node entered two levels down, pushes the
+//                               others and is false if none; Limit: what it takes for tmax; Width 4
+//                               sizes the stack (up to 3 pushes per step)
 // test( i, tmax ), for reference i, returns true on a hit closer than tmax, which it lowers (a
 // reference, not the primitive: BVH_SoA keeps its triangles in reference order). Ordered: the nearer
 // child first, the others pushed (wide: sorted, farthest deepest).
@@ -5714,13 +5718,13 @@ template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry*
 // Children per node of a Tree: its Width where it declares one, else 2.
 template <class Tree, class = void> struct TreeWidth { static constexpr uint32_t value = 2; };
 template <class Tree> struct TreeWidth<Tree, std::void_t<decltype( Tree::Width )>> { static constexpr uint32_t value = Tree::Width; };
-// What a binary Tree's box tests take for the best hit so far: its Limit where it declares one
-// (made from tmax), else tmax.
+// What a Tree's box tests take for the best hit so far: its Limit where it declares one (made from
+// tmax; the two-level trees), else tmax itself.
 template <class Tree, class R, class = void> struct LimitOf { typedef R type; };
 template <class Tree, class R> struct LimitOf<Tree, R, std::void_t<typename Tree::Limit>> { typedef typename Tree::Limit type; };
 // True for a Tree that steps two levels at a time (see EnterSlots): it declares TwoLevel.
 template <class Tree, class = void> struct StepsTwoLevels : std::false_type {};
-template <class Tree> struct StepsTwoLevels<Tree, std::void_t<decltype( Tree::TwoLevel )>> : std::true_type {};
+template <class Tree> struct StepsTwoLevels<Tree, std::void_t<decltype( Tree::TwoLevel )>> : std::bool_constant<Tree::TwoLevel> {};
 
 // Forced inline: each instantiation has one caller (its lambda is unique), which then compiles the
 // query set-up, the loop and the primitive test as one function (callgrind, 640 x 400 primary rays:
@@ -5739,8 +5743,9 @@ TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tma
 	if (!tree.Root( q, tmax, node )) return 1;
 	// The stack keeps each pushed node's entry distance: closest-hit queries skip popped nodes that
 	// start beyond the best hit found since they were pushed. A step leaves at most Width - 1
-	// entries (Width pushed, one popped) and descends at least one level; no tree is deeper than
-	// TINYBVH_MAX_DEPTH.
+	// entries (Width pushed and one popped, or a two-level step's up to 3 pushed), and the steps
+	// pending on the stack are at most one per interior ancestor of the current node; no tree is
+	// deeper than TINYBVH_MAX_DEPTH.
 	constexpr uint32_t W = TreeWidth<Tree>::value;
 	struct Entry { Ref node; R dist; } stack[TINYBVH_MAX_DEPTH * ( W - 1 ) + 1];
 	uint32_t sp = 0;
@@ -6058,7 +6063,8 @@ bool BVH_Verbose::IsOccluded( const Ray& ray ) const
 namespace detail {
 
 // A tree whose root box the caller has already tested: the TLAS's root-bounds test of a BLAS
-// (TraceBLAS). Testing it again would only cull (the child and triangle tests decide every hit).
+// (TraceBLAS). Testing it again would only cull (the box tests below it and the triangle tests
+// decide every hit).
 template <class Tree> struct EnteredTree : Tree
 {
 	explicit EnteredTree( const Tree& t ) : Tree( t ) {}

@@ -1,6 +1,6 @@
 // test_soa.cpp - BVH_SoA against the plain BVH it is converted from and against the brute-force
 // oracle: every builder (Build, BuildHQ, BuildAVX, indexed Build, BuildQuick) on every shared scene
-// must give bit-identical closest hits (prim, t, u, v), the same node-visit counts and the same
+// must give bit-identical closest hits (prim, t, u, v), the same traversal step counts and the same
 // occlusion answers as BVH; plus the odd inputs (empty, one triangle, NaN / zero / axis-parallel
 // rays), custom geometry, Refit, Optimize, Save / Load and an allocator that fails.
 #include <cmath>
@@ -58,7 +58,7 @@ std::vector<tbt::OHit> AsOracleHits( const std::vector<tbt::LibHit>& h )
 	return o;
 }
 
-// Closest hits, node-visit counts and occlusion of soa equal bvh's, ray by ray.
+// Closest hits, traversal step counts and occlusion of soa equal bvh's, ray by ray.
 ::testing::AssertionResult SameAsBVH( const BVH& bvh, const BVH_SoA& soa, const std::vector<tbt::ORay>& rays, double extent )
 {
 	const std::vector<tbt::LibHit> want = tbt::TraceClosest( bvh, rays ), got = tbt::TraceClosest( soa, rays );
@@ -68,7 +68,7 @@ std::vector<tbt::OHit> AsOracleHits( const std::vector<tbt::LibHit>& h )
 	{
 		Ray a = tbt::ToRay( rays[i] ), b = a;
 		const int32_t sa = bvh.Intersect( a ), sb = soa.Intersect( b );
-		if (sa != sb) return ::testing::AssertionFailure() << "ray " << i << ": BVH visits " << sa << " nodes, BVH_SoA " << sb;
+		if (sa != sb) return ::testing::AssertionFailure() << "ray " << i << ": BVH takes " << sa << " steps, BVH_SoA " << sb;
 	}
 	const std::vector<float> occT = tbt::OcclusionDistances( AsOracleHits( want ), extent, 77 );
 	const std::vector<uint8_t> occA = tbt::TraceOccluded( bvh, rays, occT ), occB = tbt::TraceOccluded( soa, rays, occT );
