@@ -5718,8 +5718,8 @@ template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry*
 // Children per node of a Tree: its Width where it declares one, else 2.
 template <class Tree, class = void> struct TreeWidth { static constexpr uint32_t value = 2; };
 template <class Tree> struct TreeWidth<Tree, std::void_t<decltype( Tree::Width )>> { static constexpr uint32_t value = Tree::Width; };
-// What a Tree's box tests take for the best hit so far: its Limit where it declares one (made from
-// tmax; the two-level trees), else tmax itself.
+// What a two-level Tree's Enter takes for the best hit so far: its Limit, made from tmax (R for the
+// other trees, which take tmax itself and never read it).
 template <class Tree, class R, class = void> struct LimitOf { typedef R type; };
 template <class Tree, class R> struct LimitOf<Tree, R, std::void_t<typename Tree::Limit>> { typedef typename Tree::Limit type; };
 // True for a Tree that steps two levels at a time (see EnterSlots): it declares TwoLevel.
@@ -5785,7 +5785,7 @@ TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tma
 		{
 			Ref c1, c2;  // descend
 			R d1, d2;
-			tree.Children( node, q, limit, c1, d1, c2, d2 );
+			tree.Children( node, q, tmax, c1, d1, c2, d2 );
 			if (d2 < d1) std::swap( d1, d2 ), std::swap( c1, c2 );
 			if (d1 == Miss<R>())  // pop
 			{
@@ -5884,12 +5884,15 @@ TINYBVH_INLINE void EnterSlots( const Ref* slot, const __m128 lo, const __m128 h
 // near the leaves that follows no pattern a branch predictor could learn.
 TINYBVH_INLINE uint32_t Choose( bool c, uint32_t a, uint32_t b ) { return b ^ ( ( a ^ b ) & ( 0u - (uint32_t)c ) ); }
 // The step: the two pairs as near / far axes (NearFarAxes) and the references of their four
-// slots; valid: the slots that hold a box. False when no slot is entered.
-template <bool SORTED, class Ref, class Push> TINYBVH_INLINE bool EnterSlots( const __m128 pairLo[3], const __m128 pairHi[3], const uint32_t valid,
-	const Ref* slot, const RayQuery& q, const PairLimit& limit, Ref& node, Push& push )
+// slots; aInner, bInner: whether the first and the second child are interior (else the child is a
+// leaf whose box is in slot 0, or 3, and the other slot of its pair holds none). False when no slot
+// is entered.
+template <bool SORTED, class Ref, class Push> TINYBVH_INLINE bool EnterMask( const __m128 pairLo[3], const __m128 pairHi[3], const bool aInner,
+	const bool bInner, const Ref* slot, const RayQuery& q, const PairLimit& limit, Ref& node, Push& push )
 {
 	__m128 hitLo, hitHi;
 	const __m128 lo = PairEntries( pairLo, q, limit, hitLo ), hi = PairEntries( pairHi, q, limit, hitHi );
+	const uint32_t valid = 1u + 2u * aInner + ( 8u | 4u * bInner );
 	const uint32_t mask = (uint32_t)_mm_movemask_ps( _mm_shuffle_ps( hitLo, hitHi, _MM_SHUFFLE( 2, 0, 2, 0 ) ) ) & valid;
 	auto enter = [&]( auto m ) {
 		constexpr uint32_t M = decltype( m )::value;
@@ -5927,7 +5930,7 @@ template <uint32_t OCT> struct BVHTreeT : BinaryTree<BVH::BVHNode, float, RayQue
 		const Ref slot[4] = { a, a + 1, b, b + 1 };
 		__m128 lo[3], hi[3];
 		NearFarAxes<OCT>( nodes + a, lo ), NearFarAxes<OCT>( nodes + b, hi );
-		return EnterSlots<SORTED>( lo, hi, 1u + 2u * aInner + ( 8u | 4u * bInner ), slot, q, limit, node, push );
+		return EnterMask<SORTED>( lo, hi, aInner, bInner, slot, q, limit, node, push );
 	}
 #endif
 };
@@ -6558,7 +6561,7 @@ template <uint32_t OCT> struct SoATreeT  // for rays of octant OCT (see WithOcta
 		const Ref slot[4] = { { a.child[0], a.count[0] }, { a.child[1], a.count[1] }, { b.child[0], b.count[0] }, { b.child[1], b.count[1] } };
 		__m128 lo[3], hi[3];
 		NearFarAxes<OCT>( a.xxxx, a.yyyy, a.zzzz, q, lo ), NearFarAxes<OCT>( b.xxxx, b.yyyy, b.zzzz, q, hi );
-		return EnterSlots<SORTED>( lo, hi, 1u + 2u * aInner + ( 8u | 4u * bInner ), slot, q, limit, node, push );
+		return EnterMask<SORTED>( lo, hi, aInner, bInner, slot, q, limit, node, push );
 	}
 #else
 	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const

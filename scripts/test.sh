@@ -2,7 +2,9 @@
 # The test command: installs missing Debian packages, then
 #   1. Release build in build/ (tests, examples, benchmarks) and every ctest;
 #   2. Debug build with AddressSanitizer + UndefinedBehaviorSanitizer in build-asan/ (no examples or
-#      benchmarks) and the ctests labelled "unit", with TINYBVH_TEST_RAYS=20000 to keep them short.
+#      benchmarks, of the configuration tests only the scalar no_simd and all_off; -g1: line tables,
+#      enough for the sanitizers' stack traces, at half the compile time of -g) and the ctests
+#      labelled "unit", with TINYBVH_TEST_RAYS=20000 to keep them short.
 # Runs every stage it can, prints a summary, and exits non-zero if anything failed.
 # Runnable from any folder. Extra arguments are passed to both cmake configure steps.
 set -uo pipefail
@@ -39,7 +41,8 @@ fi
 # 2. Sanitizers
 SAN_FLAGS="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -O1"
 if stage "configure build-asan (Debug, ASan+UBSan)" cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Debug \
-       "-DCMAKE_CXX_FLAGS=$SAN_FLAGS" -DTINYBVH_BUILD_BENCH=OFF -DTINYBVH_BUILD_EXAMPLES=OFF "$@" &&
+       "-DCMAKE_CXX_FLAGS=$SAN_FLAGS" -DCMAKE_CXX_FLAGS_DEBUG=-g1 -DTINYBVH_BUILD_BENCH=OFF -DTINYBVH_BUILD_EXAMPLES=OFF \
+       "-DTINYBVH_TEST_CONFIGS=no_simd;all_off" "$@" &&
    stage "build build-asan" cmake --build build-asan -j"$JOBS"; then
   stage "ctest build-asan (label unit)" env TINYBVH_TEST_RAYS=20000 \
         ASAN_OPTIONS=detect_leaks=1:halt_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \

@@ -96,9 +96,27 @@ set(_tbt_configs
   "custom_vec_no_double|TINYBVH_USE_CUSTOM_VECTOR_TYPES,NO_DOUBLE_PRECISION_SUPPORT"
   "all_off|TINYBVH_NO_SIMD,NO_DOUBLE_PRECISION_SUPPORT,NO_INDEXED_GEOMETRY,NO_CUSTOM_GEOMETRY,INST_IDX_BITS=16"
   "costs_bins|BVHBINS=64,HQBVHBINS=16,C_INT=2,C_TRAV=3")
+# TINYBVH_TEST_CONFIGS: the names to build (default: all). Each compiles the whole implementation, so
+# the sanitizer run of scripts/test.sh keeps only the scalar ones (the Release run builds them all).
+set(TINYBVH_TEST_CONFIGS "all" CACHE STRING "Configuration tests to build: all, or a list of names (default;no_simd;...)")
+set(_tbt_known "")
+foreach(_entry IN LISTS _tbt_configs)
+  string(REGEX REPLACE "\\|.*" "" _name "${_entry}")
+  list(APPEND _tbt_known ${_name})
+endforeach()
+if(NOT TINYBVH_TEST_CONFIGS STREQUAL "all")
+  foreach(_name IN LISTS TINYBVH_TEST_CONFIGS)
+    if(NOT _name IN_LIST _tbt_known)
+      message(FATAL_ERROR "TINYBVH_TEST_CONFIGS: unknown configuration '${_name}' (known: ${_tbt_known})")
+    endif()
+  endforeach()
+endif()
 foreach(_entry IN LISTS _tbt_configs)
   string(REPLACE "|" ";" _parts "${_entry}")
   list(GET _parts 0 _name)
+  if(NOT TINYBVH_TEST_CONFIGS STREQUAL "all" AND NOT _name IN_LIST TINYBVH_TEST_CONFIGS)
+    continue()
+  endif()
   list(LENGTH _parts _n)
   set(_defs "")
   if(_n GREATER 1)
