@@ -5471,6 +5471,15 @@ TINYBVH_INLINE uint32_t RayOctant( const Ray& ray )
 #endif
 }
 
+#if TINYBVH_SSE
+// Lanes of v (floats, as integer bits) that hold inf or NaN: all exponent bits set.
+TINYBVH_INLINE __m128i NonFiniteSSE( const __m128i v )
+{
+	const __m128i e = _mm_set1_epi32( 0x7f800000 );
+	return _mm_cmpeq_epi32( _mm_and_si128( v, e ), e );
+}
+#endif
+
 template <bool TRIANGLES = true> TINYBVH_INLINE bool SetupQuery( const Ray& ray, RayQuery& q )
 {
 #if TINYBVH_SSE
@@ -5478,9 +5487,8 @@ template <bool TRIANGLES = true> TINYBVH_INLINE bool SetupQuery( const Ray& ray,
 	// Ray (mask, instIdx, hit), so the loads stay inside it; it is read and ignored. Non-finite: all
 	// exponent bits set; zero: no magnitude bit set.
 	const __m128i o = _mm_loadu_si128( (const __m128i*)&ray.O.x ), d = _mm_loadu_si128( (const __m128i*)&ray.D.x );
-	const __m128i e = _mm_set1_epi32( 0x7f800000 ), m = _mm_set1_epi32( 0x7fffffff );
-	const __m128i nonFinite = _mm_or_si128( _mm_cmpeq_epi32( _mm_and_si128( o, e ), e ), _mm_cmpeq_epi32( _mm_and_si128( d, e ), e ) );
-	const __m128i zero = _mm_cmpeq_epi32( _mm_and_si128( d, m ), _mm_setzero_si128() );
+	const __m128i nonFinite = _mm_or_si128( NonFiniteSSE( o ), NonFiniteSSE( d ) );
+	const __m128i zero = _mm_cmpeq_epi32( _mm_and_si128( d, _mm_set1_epi32( 0x7fffffff ) ), _mm_setzero_si128() );
 	if (( _mm_movemask_ps( _mm_castsi128_ps( nonFinite ) ) & 7 ) != 0 || ( _mm_movemask_ps( _mm_castsi128_ps( zero ) ) & 7 ) == 7) return false;
 	const __m128 O = _mm_castsi128_ps( o ), rD = _mm_loadu_ps( &ray.rD.x ), farSign = _mm_setr_ps( 1, -1.0000006f, 1, -1.0000006f );
 	FillQueryT<float, bvhvec3, TRIANGLES>( ray.O, ray.D, ray.rD, RayOctant( ray ), q );
@@ -6204,18 +6212,17 @@ inline void PacketPrepass( const Ray* r, bool& same, bool& finite, float rmin[3]
 {
 #if TINYBVH_SSE
 	// Lane 3 of each load is the word after the vector (see SetupQuery); it is read and ignored.
-	const __m128 o = _mm_loadu_ps( &r[0].O.x ), big = _mm_set1_ps( std::numeric_limits<float>::max() );
-	const __m128 absMask = _mm_castsi128_ps( _mm_set1_epi32( 0x7fffffff ) );
-	__m128 lo = _mm_set1_ps( kMiss ), hi = _mm_set1_ps( -kMiss ), differ = _mm_setzero_ps(), bad = differ;
+	const __m128 o = _mm_loadu_ps( &r[0].O.x );
+	__m128 lo = _mm_set1_ps( kMiss ), hi = _mm_set1_ps( -kMiss ), differ = _mm_setzero_ps();
+	__m128i bad = _mm_setzero_si128();
 	for (uint32_t i = 0; i < 256; i++)
 	{
 		const __m128 O = _mm_loadu_ps( &r[i].O.x ), D = _mm_loadu_ps( &r[i].D.x ), rD = _mm_loadu_ps( &r[i].rD.x );
 		differ = _mm_or_ps( differ, _mm_cmpneq_ps( O, o ) );  // (NaN origins differ: the single-ray path)
 		lo = _mm_min_ps( lo, rD ), hi = _mm_max_ps( hi, rD );
-		// not (|x| <= max): true for inf and NaN
-		bad = _mm_or_ps( bad, _mm_or_ps( _mm_cmpnle_ps( _mm_and_ps( D, absMask ), big ), _mm_cmpnle_ps( _mm_and_ps( rD, absMask ), big ) ) );
+		bad = _mm_or_si128( bad, _mm_or_si128( NonFiniteSSE( _mm_castps_si128( D ) ), NonFiniteSSE( _mm_castps_si128( rD ) ) ) );
 	}
-	same = ( _mm_movemask_ps( differ ) & 7 ) == 0, finite = ( _mm_movemask_ps( bad ) & 7 ) == 0 && Finite3( r[0].O );
+	same = ( _mm_movemask_ps( differ ) & 7 ) == 0, finite = ( _mm_movemask_ps( _mm_castsi128_ps( bad ) ) & 7 ) == 0 && Finite3( r[0].O );
 	float l[4], h[4];
 	_mm_storeu_ps( l, lo ), _mm_storeu_ps( h, hi );
 	for (int a = 0; a < 3; a++) rmin[a] = l[a], rmax[a] = h[a];
@@ -6304,7 +6311,8 @@ TINYBVH_INLINE RayQueryT<float> PacketQuery( const Packet256& P, uint32_t i )
 inline uint32_t PacketRejects( const Packet256& P, uint32_t g, const float* v0, const float* v1, const float* v2 )
 {
 #if TINYBVH_SSE && defined( __AVX__ )
-	const RayQueryT<float> q = PacketQuery( P, g );
+	const uint32_t kx = P.kx[g], ky = P.ky[g], kz = P.kz[g];  // shared by the 8 rays
+	const float o[3] = { P.ox, P.oy, P.oz };
 	const __m256 sx = _mm256_load_ps( P.sx + g ), sy = _mm256_load_ps( P.sy + g );
 	const __m256 asx = _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), sx ), asy = _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), sy );
 	const __m256 absMask = _mm256_castsi256_ps( _mm256_set1_epi32( 0x7fffffff ) );
@@ -6312,7 +6320,7 @@ inline uint32_t PacketRejects( const Packet256& P, uint32_t g, const float* v0, 
 	const float* v[3] = { v0, v1, v2 };
 	for (int i = 0; i < 3; i++)
 	{
-		const float dz = v[i][q.kz] - q.okz, dx = v[i][q.kx] - q.okx, dy = v[i][q.ky] - q.oky;
+		const float dz = v[i][kz] - o[kz], dx = v[i][kx] - o[kx], dy = v[i][ky] - o[ky];
 		const __m256 z = _mm256_set1_ps( dz );
 		X[i] = _mm256_sub_ps( _mm256_set1_ps( dx ), _mm256_mul_ps( sx, z ) );
 		Y[i] = _mm256_sub_ps( _mm256_set1_ps( dy ), _mm256_mul_ps( sy, z ) );
