@@ -5622,18 +5622,27 @@ template <uint32_t OCT> TINYBVH_INLINE void NearFarAxes( const float* xxxx, cons
 }
 
 // A BVH sibling pair, transposed to per-axis vectors; the octant being known, the transpose's last
-// shuffle puts the near plane first (one instruction, the same count as without the swap).
-template <uint32_t OCT> TINYBVH_INLINE void NearFarAxes( const BVH::BVHNode* pair, __m128 nearFar[3] )
+// shuffle puts the near plane first (one instruction, the same count as without the swap). For
+// kAnyOctant (custom geometry: one instantiation) NearFar swaps by the signs at run time.
+template <uint32_t OCT> TINYBVH_INLINE void NearFarAxes( const BVH::BVHNode* pair, const RayQuery& q, __m128 nearFar[3] )
 {
-	static_assert( OCT < kAnyOctant, "a BVH pair is read per octant (WithOctant)" );
 	const float* p = &pair->aabbMin.x;
 	const __m128 A = _mm_loadu_ps( p ), B = _mm_loadu_ps( p + 4 ), C = _mm_loadu_ps( p + 8 ), D = _mm_loadu_ps( p + 12 );
 	const __m128 ab0 = _mm_unpacklo_ps( A, B ), cd0 = _mm_unpacklo_ps( C, D );  // [min x, max x, min y, max y]
 	const __m128 ab1 = _mm_unpackhi_ps( A, B ), cd1 = _mm_unpackhi_ps( C, D );  // [min z, max z, -, -]
-	constexpr int X = OCT & 1 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
-	constexpr int Y = OCT & 2 ? _MM_SHUFFLE( 2, 3, 2, 3 ) : _MM_SHUFFLE( 3, 2, 3, 2 );
-	constexpr int Z = OCT & 4 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
-	nearFar[0] = _mm_shuffle_ps( ab0, cd0, X ), nearFar[1] = _mm_shuffle_ps( ab0, cd0, Y ), nearFar[2] = _mm_shuffle_ps( ab1, cd1, Z );
+	if constexpr (OCT < kAnyOctant)
+	{
+		constexpr int X = OCT & 1 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
+		constexpr int Y = OCT & 2 ? _MM_SHUFFLE( 2, 3, 2, 3 ) : _MM_SHUFFLE( 3, 2, 3, 2 );
+		constexpr int Z = OCT & 4 ? _MM_SHUFFLE( 0, 1, 0, 1 ) : _MM_SHUFFLE( 1, 0, 1, 0 );
+		nearFar[0] = _mm_shuffle_ps( ab0, cd0, X ), nearFar[1] = _mm_shuffle_ps( ab0, cd0, Y ), nearFar[2] = _mm_shuffle_ps( ab1, cd1, Z );
+	}
+	else
+	{
+		nearFar[0] = NearFar<OCT, 0>( _mm_shuffle_ps( ab0, cd0, _MM_SHUFFLE( 1, 0, 1, 0 ) ), q );
+		nearFar[1] = NearFar<OCT, 1>( _mm_shuffle_ps( ab0, cd0, _MM_SHUFFLE( 3, 2, 3, 2 ) ), q );
+		nearFar[2] = NearFar<OCT, 2>( _mm_shuffle_ps( ab1, cd1, _MM_SHUFFLE( 1, 0, 1, 0 ) ), q );
+	}
 }
 #endif
 
@@ -5937,7 +5946,7 @@ template <uint32_t OCT> struct BVHTreeT : BinaryTree<BVH::BVHNode, float, RayQue
 		const uint32_t a = Choose( aInner, nodes[first].leftFirst, first ), b = Choose( bInner, nodes[first + 1].leftFirst, first );  // the pairs read
 		const Ref slot[4] = { a, a + 1, b, b + 1 };
 		__m128 lo[3], hi[3];
-		NearFarAxes<OCT>( nodes + a, lo ), NearFarAxes<OCT>( nodes + b, hi );
+		NearFarAxes<OCT>( nodes + a, q, lo ), NearFarAxes<OCT>( nodes + b, q, hi );
 		return EnterMask<SORTED>( lo, hi, aInner, bInner, slot, q, limit, node, push );
 	}
 #endif
@@ -5999,8 +6008,12 @@ struct RefOrderFetch
 // reference as R*). What BVH, BVH_SoA and BVH_Double share: they differ in Tree, fetch and R.
 // Forced inline as TraverseTree is: a TLAS then enters a BVH BLAS without a call (callgrind: 0.9%
 // fewer instructions per TLAS ray over BVH BLASes).
-template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE int32_t ClosestHit( const Owner& owner, const Fetch& fetch,
-	const Tree& tree, RayT& ray )
+// KINDS: which primitives an instantiation traces. kEitherPrims reads the owner's kind at run time;
+// kTrianglePrims and kCustomPrims serve callers that dispatched already, so that the per-octant
+// copies of BVH and BVH_SoA compile no custom-geometry loop.
+enum PrimKinds { kEitherPrims, kTrianglePrims, kCustomPrims };
+template <PrimKinds KINDS = kEitherPrims, class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE int32_t ClosestHit( const Owner& owner,
+	const Fetch& fetch, const Tree& tree, RayT& ray )
 {
 	typedef decltype( ray.hit.t ) R;
 	typename QueryFor<RayT>::type q;
@@ -6008,7 +6021,7 @@ template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE int32
 	R tmax = ray.hit.t;
 	bool found;
 #ifndef NO_CUSTOM_GEOMETRY
-	if (owner.customGetAABB)
+	if (KINDS == kCustomPrims || ( KINDS == kEitherPrims && owner.customGetAABB ))
 	{
 		if (!owner.customIntersect) return 0;
 		return TraverseTree<false>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
@@ -6018,22 +6031,30 @@ template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE int32
 		}, found );
 	}
 #endif
-	uint32_t bestRef = 0;
-	R bu = 0, bv = 0;
-	const int32_t steps = TraverseTree<false>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
-		const R *a, *b, *c;
-		fetch.Get( ref, a, b, c );
-		R u, v;
-		if (!IntersectTriangleT( a, b, c, q, t, u, v )) return false;
-		bestRef = ref, bu = u, bv = v;
-		return true;
-	}, found );
-	if (found) StoreHit( ray, tree.Prim( bestRef ), tmax, bu, bv );
-	return steps;
+	if constexpr (KINDS == kCustomPrims)
+	{
+		(void)fetch;
+		return 0;  // (not reached)
+	}
+	else
+	{
+		uint32_t bestRef = 0;
+		R bu = 0, bv = 0;
+		const int32_t steps = TraverseTree<false>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
+			const R *a, *b, *c;
+			fetch.Get( ref, a, b, c );
+			R u, v;
+			if (!IntersectTriangleT( a, b, c, q, t, u, v )) return false;
+			bestRef = ref, bu = u, bv = v;
+			return true;
+		}, found );
+		if (found) StoreHit( ray, tree.Prim( bestRef ), tmax, bu, bv );
+		return steps;
+	}
 }
 
-template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool AnyHit( const Owner& owner, const Fetch& fetch,
-	const Tree& tree, const RayT& ray )
+template <PrimKinds KINDS = kEitherPrims, class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool AnyHit( const Owner& owner,
+	const Fetch& fetch, const Tree& tree, const RayT& ray )
 {
 	typedef decltype( ray.hit.t ) R;
 	typename QueryFor<RayT>::type q;
@@ -6041,20 +6062,28 @@ template <class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE bool 
 	R tmax = ray.hit.t;
 	bool found;
 #ifndef NO_CUSTOM_GEOMETRY
-	if (owner.customGetAABB)
+	if (KINDS == kCustomPrims || ( KINDS == kEitherPrims && owner.customGetAABB ))
 	{
 		if (!owner.customIsOccluded) return false;
 		TraverseTree<true>( tree, q, tmax, [&]( uint32_t ref, R& ) { return owner.customIsOccluded( ray, tree.Prim( ref ) ); }, found );
 		return found;
 	}
 #endif
-	TraverseTree<true>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
-		const R *a, *b, *c;
-		fetch.Get( ref, a, b, c );
-		R tt = t, u, v;
-		return IntersectTriangleT( a, b, c, q, tt, u, v );
-	}, found );
-	return found;
+	if constexpr (KINDS == kCustomPrims)
+	{
+		(void)fetch;
+		return false;  // (not reached)
+	}
+	else
+	{
+		TraverseTree<true>( tree, q, tmax, [&]( uint32_t ref, R& t ) {
+			const R *a, *b, *c;
+			fetch.Get( ref, a, b, c );
+			R tt = t, u, v;
+			return IntersectTriangleT( a, b, c, q, tt, u, v );
+		}, found );
+		return found;
+	}
 }
 
 } // namespace detail
@@ -6084,16 +6113,23 @@ template <class Tree> struct EnteredTree : Tree
 
 // BVH::Intersect / IsOccluded of a BVH that is no TLAS: triangles or custom geometry, per octant.
 // ROOT_TESTED: entered from a TLAS, its root box already tested (EnterBLAS).
+// Custom geometry takes one instantiation whose box tests read the octant at run time (kAnyOctant;
+// a callback per primitive costs more than that), not one per octant: less code to compile.
 template <bool ANY_HIT, bool ROOT_TESTED, class RayT> TINYBVH_INLINE int32_t TraceBVH( const BVH& bvh, RayT& ray )
 {
 	const IndexedFetch fetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx };
-	return WithOctant( ray, [&]( auto oct ) -> int32_t {
-		typedef BVHTreeT<oct.value> Plain;
+	auto trace = [&]( auto oct, auto kinds ) -> int32_t {
+		typedef BVHTreeT<decltype( oct )::value> Plain;
 		typedef std::conditional_t<ROOT_TESTED, EnteredTree<Plain>, Plain> Tree;
 		const Tree tree( Plain{ { bvh.bvhNode, bvh.primIdx } } );
-		if constexpr (ANY_HIT) return (int32_t)AnyHit( bvh, fetch, tree, ray );
-		else return ClosestHit( bvh, fetch, tree, ray );
-	} );
+		constexpr PrimKinds K = decltype( kinds )::value;
+		if constexpr (ANY_HIT) return (int32_t)AnyHit<K>( bvh, fetch, tree, ray );
+		else return ClosestHit<K>( bvh, fetch, tree, ray );
+	};
+#ifndef NO_CUSTOM_GEOMETRY
+	if (bvh.customGetAABB) return trace( std::integral_constant<uint32_t, kAnyOctant>(), std::integral_constant<PrimKinds, kCustomPrims>() );
+#endif
+	return WithOctant( ray, [&]( auto oct ) -> int32_t { return trace( oct, std::integral_constant<PrimKinds, kTrianglePrims>() ); } );
 }
 
 } // namespace detail
@@ -6589,7 +6625,7 @@ int32_t BVH_SoA::Intersect( Ray& ray ) const
 {
 	if (usedNodes == 0) return 0;
 	if (tris) return detail::WithOctant( ray, [&]( auto oct ) {
-		return detail::ClosestHit( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
+		return detail::ClosestHit<detail::kTrianglePrims>( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
 	} );
 	// Custom geometry (no triangle copy): one instantiation, signs read at run time.
 	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
@@ -6600,7 +6636,7 @@ bool BVH_SoA::IsOccluded( const Ray& ray ) const
 {
 	if (usedNodes == 0) return false;
 	if (tris) return detail::WithOctant( ray, [&]( auto oct ) {
-		return detail::AnyHit( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
+		return detail::AnyHit<detail::kTrianglePrims>( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
 	} );
 	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
 	return detail::AnyHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
