@@ -1005,23 +1005,20 @@ namespace detail {
 /// Ebert 2017): the W child boxes of a node stored axis by axis, so one ray is tested against all W
 /// boxes with a few W-wide instructions; children hit are visited nearest first (sorted by entry
 /// distance). Leaves are inlined into their parent as references to blocks of 4 triangles in SoA
-/// form, tested at once with a float Moeller-Trumbore test.
-/// Robustness: a triangle that the float test hits or misses within its rounding error of an edge is
-/// decided by the watertight test of BVH / MBVH on the input vertices, so rays through shared edges
-/// and vertices never slip through, and rays at open edges hit or miss as in the BVH
-/// (tests/test_wide.cpp: every ray agrees with the BVH on hit, miss and occlusion). This reads
-/// bvh.verts: like the BVH's, the vertices stay borrowed for traversal. The float t differs from
-/// the BVH's in the last bits.
+/// form, tested at once with the BVH's watertight test (Woop, Benthin, Wald 2013) in SIMD: the same
+/// arithmetic in the same order, edge functions in double, so every ray hits what BVH::Intersect
+/// hits, with the same t, u and v (tests/test_wide.cpp compares them bit for bit). The blocks hold
+/// copies of the vertices; the vertices themselves are no longer read.
 /// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
 /// otherwise the same loop runs on plain C++ arrays (slower, same results).
 ///
-/// A leaf block, 160 bytes: 4 triangles in SoA form for Moeller-Trumbore, vertex 0 and the two edges
-/// from it, per coordinate, 4 lanes. prim[i]: the triangle of lane i; the top bit of prim[0]
-/// (CONTINUE_BIT) says that the next block belongs to the same leaf. An unused lane has zero edges
-/// (a zero determinant: never hit).
+/// A leaf block, 160 bytes: 4 triangles in SoA form, v[k][a][i] coordinate a of vertex k of lane i.
+/// prim[i]: the triangle of lane i; the top bit of prim[0] (CONTINUE_BIT) says that the next block
+/// belongs to the same leaf. An unused lane, and the lane of a degenerate triangle (one that the
+/// BVH never hits), has three equal vertices: edge functions and determinant 0, never hit.
 struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
 {
-	float v0[3][4], e1[3][4], e2[3][4];
+	float v[3][3][4];
 	uint32_t prim[4];
 };
 template <int W> class WideCPU : public BVHBase
@@ -4686,6 +4683,8 @@ template <int W> bool WideCPU<W>::ConvertFrom( const BVH& source )
 	return false;
 }
 
+template <class R> inline bool Degenerate( const R* a, const R* b, const R* c );  // [trav.common]
+
 // MBVH<W> -> WideCPU<W>: one node per interior MBVH node (depth first, so children follow their
 // parent), its leaf children inlined as runs of 4-triangle blocks.
 template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
@@ -4710,20 +4709,35 @@ template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
 	if (!grow( node, allocatedNodes, nodes ) || !grow( block, allocatedBlocks, blocks )) return false;  // reported; rays miss
 	triCount = mbvh.triCount, idxCount = mbvh.idxCount, aabbMin = mbvh.aabbMin, aabbMax = mbvh.aabbMax;
 	c_trav = mbvh.c_trav, c_int = mbvh.c_int;
-	// A leaf's triangles, 4 per block; the last block's unused lanes stay zero.
+	// A leaf's triangles, 4 per block. A degenerate triangle (never hit, see IntersectTriangleT) and
+	// the unused lanes of the last block repeat a used lane of their block, vertices and prim (the
+	// same hit twice changes nothing; a zero lane would send every block to the double test of
+	// IntersectLanes); where a block has none, its lanes stay zero (never hit).
 	auto emitLeaf = [&]( const MNode& leaf ) {
 		const uint32_t first = usedBlocks, count = ( leaf.triCount + 3 ) / 4;
 		memset( block + first, 0, count * sizeof( LeafBlock ) );
-		for (uint32_t i = 0; i < leaf.triCount; i++)
+		for (uint32_t j = 0; j < count; j++)
 		{
-			LeafBlock& b = block[first + i / 4];
-			const uint32_t lane = i & 3, prim = bvh.primIdx[leaf.firstTri + i];
-			uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
-			if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
-			const float *v0 = VertexAt( bvh.verts, vi[0] ), *v1 = VertexAt( bvh.verts, vi[1] ), *v2 = VertexAt( bvh.verts, vi[2] );  // x, y, z
-			for (int a = 0; a < 3; a++)
-				b.v0[a][lane] = v0[a], b.e1[a][lane] = v1[a] - v0[a], b.e2[a][lane] = v2[a] - v0[a];
-			b.prim[lane] = prim;
+			LeafBlock& b = block[first + j];
+			int used[4], n = 0;
+			for (uint32_t lane = 0; lane < 4 && j * 4 + lane < leaf.triCount; lane++)
+			{
+				const uint32_t prim = bvh.primIdx[leaf.firstTri + j * 4 + lane];
+				uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
+				if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
+				const float* v[3] = { VertexAt( bvh.verts, vi[0] ), VertexAt( bvh.verts, vi[1] ), VertexAt( bvh.verts, vi[2] ) };  // x, y, z
+				b.prim[lane] = prim;
+				if (Degenerate( v[0], v[1], v[2] )) continue;
+				for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++) b.v[k][a][lane] = v[k][a];
+				used[n++] = (int)lane;
+			}
+			for (int lane = 0, u = 0; n > 0 && lane < 4; lane++)
+				if (u < n && used[u] == lane) u++;
+				else
+				{
+					for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++) b.v[k][a][lane] = b.v[k][a][used[0]];
+					b.prim[lane] = b.prim[used[0]];
+				}
 		}
 		for (uint32_t i = 0; i + 1 < count; i++) block[first + i].prim[0] |= CONTINUE_BIT;
 		usedBlocks += count;
@@ -5436,10 +5450,13 @@ template <class V> TINYBVH_INLINE uint32_t OctantOf( const V& rD )
 template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
 {
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
+	// Selects rather than branches: the signs of incoherent rays are unpredictable (a branch here
+	// cost BVH8_CPU 7% on diffuse rays).
 	const R ax = std::fabs( D.x ), ay = std::fabs( D.y ), az = std::fabs( D.z );
-	q.kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
-	q.kx = q.kz == 2 ? 0 : q.kz + 1, q.ky = q.kx == 2 ? 0 : q.kx + 1;
-	if (Axis( D, q.kz ) < 0) std::swap( q.kx, q.ky );  // keep the winding, as the paper does
+	const uint32_t kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
+	const uint32_t kx = kz == 2 ? 0 : kz + 1, ky = kx == 2 ? 0 : kx + 1;
+	const bool flip = Axis( D, kz ) < 0;  // keep the winding, as the paper does
+	q.kz = kz, q.kx = flip ? ky : kx, q.ky = flip ? kx : ky;
 	q.sz = Axis( rD, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
 	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
 }
@@ -5690,17 +5707,36 @@ template <class R> inline bool Degenerate( const R* a, const R* b, const R* c )
 	const double fx = (double)c[0] - a[0], fy = (double)c[1] - a[1], fz = (double)c[2] - a[2];
 	return ey * fz == ez * fy && ez * fx == ex * fz && ex * fy == ey * fx;
 }
+// c - a * b and a * b + c, rounded once where the CPU has FMA (as the SIMD form of this test in
+// IntersectLanes computes them) and twice where it has not, whatever the compiler's contraction
+// setting: the BVH and the wide layouts then compute the same bits.
+template <class R> TINYBVH_INLINE R NegMulAdd( R a, R b, R c )
+{
+#ifdef __FMA__
+	return std::fma( -a, b, c );
+#else
+	return c - a * b;
+#endif
+}
+template <class R> TINYBVH_INLINE R MulAdd( R a, R b, R c )
+{
+#ifdef __FMA__
+	return std::fma( a, b, c );
+#else
+	return a * b + c;
+#endif
+}
 template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R* p1, const R* p2, const RayQueryT<R>& q, R& t, R& u, R& v )
 {
 	const R az = p0[q.kz] - q.okz, bz = p1[q.kz] - q.okz, cz = p2[q.kz] - q.okz;
-	const R ax = p0[q.kx] - q.okx - q.sx * az, ay = p0[q.ky] - q.oky - q.sy * az;
-	const R bx = p1[q.kx] - q.okx - q.sx * bz, by = p1[q.ky] - q.oky - q.sy * bz;
-	const R cx = p2[q.kx] - q.okx - q.sx * cz, cy = p2[q.ky] - q.oky - q.sy * cz;
+	const R ax = NegMulAdd( q.sx, az, p0[q.kx] - q.okx ), ay = NegMulAdd( q.sy, az, p0[q.ky] - q.oky );
+	const R bx = NegMulAdd( q.sx, bz, p1[q.kx] - q.okx ), by = NegMulAdd( q.sy, bz, p1[q.ky] - q.oky );
+	const R cx = NegMulAdd( q.sx, cz, p2[q.kx] - q.okx ), cy = NegMulAdd( q.sy, cz, p2[q.ky] - q.oky );
 	const double U = (double)cx * by - (double)cy * bx, V = (double)ax * cy - (double)ay * cx, W = (double)bx * ay - (double)by * ax;
 	if (( U < 0 || V < 0 || W < 0 ) && ( U > 0 || V > 0 || W > 0 )) return false;  // outside an edge
 	const double det = U + V + W;
 	if (det == 0) return false;  // degenerate, or the ray lies in the triangle's plane
-	const double tt = ( U * az + V * bz + W * cz ) * q.sz / det;
+	const double tt = MulAdd( W, (double)cz, MulAdd( V, (double)bz, U * az ) ) * q.sz / det;
 	if (!( tt > 0 && tt < t )) return false;
 	if (Degenerate( p0, p1, p2 )) return false;
 	t = (R)tt, u = (R)( V / det ), v = (R)( W / det );
@@ -6899,6 +6935,13 @@ namespace detail {
 // W floats for the wide layouts: SSE for 4, AVX for 8 where compiled in; plain C++ otherwise, with
 // the same NaN behaviour (Max/Min return b when a comparison with a fails, as _mm_max_ps does).
 // Mask functions return one bit per lane.
+// Keeps the compiler from fusing the multiply that produced x into a following add or subtract
+// (GCC and clang contract vector arithmetic too); no instruction.
+#if defined( __GNUC__ ) || defined( __clang__ )
+#define TINYBVH_UNFUSED( x ) __asm__( "" : "+x"( x ) )
+#else
+#define TINYBVH_UNFUSED( x ) (void)( x )  // MSVC does not contract intrinsics
+#endif
 template <int W> struct WideOps
 {
 	struct V { float v[W]; };
@@ -6914,6 +6957,9 @@ template <int W> struct WideOps
 	static V Abs( V a ) { V r; for (int i = 0; i < W; i++) r.v[i] = std::fabs( a.v[i] ); return r; }
 	// a * b - c rounded once, as an FMA (the product of two floats is exact in double).
 	static V Fms( V a, V b, V c ) { V r; for (int i = 0; i < W; i++) r.v[i] = (float)( (double)a.v[i] * b.v[i] - c.v[i] ); return r; }
+	static V NegMulAdd( V a, V b, V c ) { V r; for (int i = 0; i < W; i++) r.v[i] = detail::NegMulAdd( a.v[i], b.v[i], c.v[i] ); return r; }
+	// a * b rounded to float on its own, never fused into a following add (the cast forbids it).
+	static V Product( V a, V b ) { V r; for (int i = 0; i < W; i++) r.v[i] = (float)( (double)a.v[i] * b.v[i] ); return r; }
 #define TINYBVH_WIDE_CMP( name, expr ) \
 	static uint32_t name( V a, V b ) { uint32_t m = 0; for (int i = 0; i < W; i++) { const float x = a.v[i], y = b.v[i]; m |= ( expr ) ? 1u << i : 0; } return m; }
 	TINYBVH_WIDE_CMP( LessEq, x <= y ) TINYBVH_WIDE_CMP( Less, x < y ) TINYBVH_WIDE_CMP( NotEq, x != y )
@@ -6929,6 +6975,7 @@ template <> struct WideOps<4>
 	static V Add( V a, V b ) { return _mm_add_ps( a, b ); }
 	static V Sub( V a, V b ) { return _mm_sub_ps( a, b ); }
 	static V Mul( V a, V b ) { return _mm_mul_ps( a, b ); }
+	static V Product( V a, V b ) { V p = _mm_mul_ps( a, b ); TINYBVH_UNFUSED( p ); return p; }
 	static V Div( V a, V b ) { return _mm_div_ps( a, b ); }
 	static V Max( V a, V b ) { return _mm_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm_min_ps( a, b ); }
@@ -6936,8 +6983,10 @@ template <> struct WideOps<4>
 	static V Abs( V a ) { return _mm_andnot_ps( _mm_set1_ps( -0.0f ), a ); }
 #ifdef __FMA__
 	static V Fms( V a, V b, V c ) { return _mm_fmsub_ps( a, b, c ); }
+	static V NegMulAdd( V a, V b, V c ) { return _mm_fnmadd_ps( a, b, c ); }
 #else
 	static V Fms( V a, V b, V c ) { return _mm_sub_ps( _mm_mul_ps( a, b ), c ); }  // two roundings: see SetupWideQuery
+	static V NegMulAdd( V a, V b, V c ) { return _mm_sub_ps( c, _mm_mul_ps( a, b ) ); }  // as detail::NegMulAdd
 #endif
 
 #ifdef __AVX512VL__
@@ -6964,6 +7013,7 @@ template <> struct WideOps<8>
 	static V Add( V a, V b ) { return _mm256_add_ps( a, b ); }
 	static V Sub( V a, V b ) { return _mm256_sub_ps( a, b ); }
 	static V Mul( V a, V b ) { return _mm256_mul_ps( a, b ); }
+	static V Product( V a, V b ) { V p = _mm256_mul_ps( a, b ); TINYBVH_UNFUSED( p ); return p; }
 	static V Div( V a, V b ) { return _mm256_div_ps( a, b ); }
 	static V Max( V a, V b ) { return _mm256_max_ps( a, b ); }
 	static V Min( V a, V b ) { return _mm256_min_ps( a, b ); }
@@ -6971,8 +7021,10 @@ template <> struct WideOps<8>
 	static V Abs( V a ) { return _mm256_andnot_ps( _mm256_set1_ps( -0.0f ), a ); }
 #ifdef __FMA__
 	static V Fms( V a, V b, V c ) { return _mm256_fmsub_ps( a, b, c ); }
+	static V NegMulAdd( V a, V b, V c ) { return _mm256_fnmadd_ps( a, b, c ); }
 #else
 	static V Fms( V a, V b, V c ) { return _mm256_sub_ps( _mm256_mul_ps( a, b ), c ); }
+	static V NegMulAdd( V a, V b, V c ) { return _mm256_sub_ps( c, _mm256_mul_ps( a, b ) ); }
 #endif
 
 #ifdef __AVX512VL__  // compare straight into a mask register (see WideOps<4>)
@@ -6987,12 +7039,84 @@ template <> struct WideOps<8>
 };
 #endif
 
+#undef TINYBVH_UNFUSED
+
+// N doubles, for the exact watertight test on N triangles (ExactLanes): with AVX 4 in a register
+// and 8 in two (the test is rare: no need for AVX-512); plain C++ otherwise. From( f ) widens the N
+// floats of WideOps<N>::V f. Compare functions return one bit per lane.
+template <int N> struct WideOpsD
+{
+	struct V { double v[N]; };
+	static V Set( double a ) { V r; for (int i = 0; i < N; i++) r.v[i] = a; return r; }
+	static V From( typename WideOps<N>::V f )
+	{
+		float x[N];
+		WideOps<N>::Store( x, f );
+		V r;
+		for (int i = 0; i < N; i++) r.v[i] = x[i];
+		return r;
+	}
+	static void StoreFloat( float* p, V a ) { for (int i = 0; i < N; i++) p[i] = (float)a.v[i]; }
+#define TINYBVH_WIDE_OP( name, expr ) \
+	static V name( V a, V b ) { V r; for (int i = 0; i < N; i++) { const double x = a.v[i], y = b.v[i]; r.v[i] = expr; } return r; }
+	TINYBVH_WIDE_OP( Add, x + y ) TINYBVH_WIDE_OP( Sub, x - y ) TINYBVH_WIDE_OP( Mul, x * y ) TINYBVH_WIDE_OP( Div, x / y )
+	TINYBVH_WIDE_OP( Max, x > y ? x : y ) TINYBVH_WIDE_OP( Min, x < y ? x : y )
+#undef TINYBVH_WIDE_OP
+	static V MulAdd( V a, V b, V c ) { V r; for (int i = 0; i < N; i++) r.v[i] = detail::MulAdd( a.v[i], b.v[i], c.v[i] ); return r; }
+	static uint32_t Less( V a, V b ) { uint32_t m = 0; for (int i = 0; i < N; i++) m |= a.v[i] < b.v[i] ? 1u << i : 0; return m; }
+	static uint32_t NotEq( V a, V b ) { uint32_t m = 0; for (int i = 0; i < N; i++) m |= a.v[i] != b.v[i] ? 1u << i : 0; return m; }
+};
+#if TINYBVH_SSE && defined( __AVX__ )
+template <> struct WideOpsD<4>
+{
+	typedef __m256d V;
+	static V Set( double a ) { return _mm256_set1_pd( a ); }
+	static V From( __m128 f ) { return _mm256_cvtps_pd( f ); }
+	static void StoreFloat( float* p, V a ) { _mm_storeu_ps( p, _mm256_cvtpd_ps( a ) ); }
+	static V Add( V a, V b ) { return _mm256_add_pd( a, b ); }
+	static V Sub( V a, V b ) { return _mm256_sub_pd( a, b ); }
+	static V Mul( V a, V b ) { return _mm256_mul_pd( a, b ); }
+	static V Div( V a, V b ) { return _mm256_div_pd( a, b ); }
+	static V Max( V a, V b ) { return _mm256_max_pd( a, b ); }
+	static V Min( V a, V b ) { return _mm256_min_pd( a, b ); }
+#ifdef __FMA__
+	static V MulAdd( V a, V b, V c ) { return _mm256_fmadd_pd( a, b, c ); }
+#else
+	static V MulAdd( V a, V b, V c ) { return _mm256_add_pd( _mm256_mul_pd( a, b ), c ); }
+#endif
+#ifdef __AVX512VL__
+	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_cmp_pd_mask( a, b, _CMP_LT_OQ ); }
+	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm256_cmp_pd_mask( a, b, _CMP_NEQ_UQ ); }
+#else
+	static uint32_t Less( V a, V b ) { return (uint32_t)_mm256_movemask_pd( _mm256_cmp_pd( a, b, _CMP_LT_OQ ) ); }
+	static uint32_t NotEq( V a, V b ) { return (uint32_t)_mm256_movemask_pd( _mm256_cmp_pd( a, b, _CMP_NEQ_UQ ) ); }
+#endif
+};
+template <> struct WideOpsD<8>  // two halves of 4
+{
+	typedef WideOpsD<4> H;
+	struct V { H::V lo, hi; };
+	static V Set( double a ) { return { H::Set( a ), H::Set( a ) }; }
+	static V From( __m256 f ) { return { H::From( _mm256_castps256_ps128( f ) ), H::From( _mm256_extractf128_ps( f, 1 ) ) }; }
+	static void StoreFloat( float* p, V a ) { H::StoreFloat( p, a.lo ), H::StoreFloat( p + 4, a.hi ); }
+#define TINYBVH_WIDE_OP( name ) static V name( V a, V b ) { return { H::name( a.lo, b.lo ), H::name( a.hi, b.hi ) }; }
+	TINYBVH_WIDE_OP( Add ) TINYBVH_WIDE_OP( Sub ) TINYBVH_WIDE_OP( Mul ) TINYBVH_WIDE_OP( Div ) TINYBVH_WIDE_OP( Max ) TINYBVH_WIDE_OP( Min )
+#undef TINYBVH_WIDE_OP
+	static V MulAdd( V a, V b, V c ) { return { H::MulAdd( a.lo, b.lo, c.lo ), H::MulAdd( a.hi, b.hi, c.hi ) }; }
+	static uint32_t Less( V a, V b ) { return H::Less( a.lo, b.lo ) | H::Less( a.hi, b.hi ) << 4; }
+	static uint32_t NotEq( V a, V b ) { return H::NotEq( a.lo, b.lo ) | H::NotEq( a.hi, b.hi ) << 4; }
+};
+#endif
+
 // Per-ray constants of the wide traversal: origin and reciprocal direction per axis, broadcast to W
-// lanes for the boxes and to 4 lanes (with D) for the triangle blocks; the near row of each axis.
+// lanes for the boxes; the near row of each axis; and the watertight test's constants (see
+// FillTriangleQueryT), broadcast to 4 lanes for the triangle blocks.
 template <int W> struct WideQuery
 {
 	typename WideOps<W>::V rNear[3], rFar[3], orNear[3], orFar[3];  // o * r, o nudged for entries / exits
-	typename WideOps<4>::V o4[3], d4[3];
+	typename WideOps<4>::V ok[3], s[2];  // origin on axes kx, ky, kz; shear sx, sy
+	float sz;
+	uint32_t k[3];                       // kx, ky, kz
 	uint32_t nearRow[3];
 };
 
@@ -7018,9 +7142,13 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 		const float nudge = std::copysign( ao * 4.8e-7f + 1e-30f, r ), rFar = r * 1.0000004f;  // 4.8e-7 > 2^-21
 		w.rNear[a] = WideOps<W>::Set( r ), w.rFar[a] = WideOps<W>::Set( rFar );
 		w.orNear[a] = WideOps<W>::Set( ( ray.O[a] + nudge ) * r ), w.orFar[a] = WideOps<W>::Set( ( ray.O[a] - nudge ) * rFar );
-		w.o4[a] = WideOps<4>::Set( ray.O[a] ), w.d4[a] = WideOps<4>::Set( ray.D[a] );
 		w.nearRow[a] = 2 * a + ( std::signbit( ray.rD[a] ) ? 1 : 0 );  // -0.0 counts as negative
 	}
+	RayQueryT<float> q;
+	FillTriangleQueryT( ray.O, ray.D, ray.rD, q );
+	w.k[0] = q.kx, w.k[1] = q.ky, w.k[2] = q.kz, w.sz = q.sz;
+	w.ok[0] = WideOps<4>::Set( q.okx ), w.ok[1] = WideOps<4>::Set( q.oky ), w.ok[2] = WideOps<4>::Set( q.okz );
+	w.s[0] = WideOps<4>::Set( q.sx ), w.s[1] = WideOps<4>::Set( q.sy );
 	return true;
 }
 
@@ -7046,83 +7174,114 @@ template <int W> TINYBVH_INLINE uint32_t WideBoxes( const typename WideCPU<W>::N
 	return O::LessEq( tn, tf );
 }
 
-// The band on both sides of a triangle's edges in which the float test of IntersectLanes does not
-// decide (see there): kEdgeBand of the determinant, or kEdgeError times the magnitude bound of the
-// barycentric products where that is larger. The products' rounding error is a few float epsilons
-// (2^-24) times that bound, dominated by the rounding of O - v0 when the origin is far from the
-// triangle (then the band widens with the distance). Measured before the band: float
-// Moeller-Trumbore lost the closest hit of 2 of 1.36M bench rays on samurai_monastry (at distance
-// 138 from a small triangle, 8e-6 from its edge) and 1 of 1.39M on bunny, and 18% of the rays at
-// the vertices and edges of an icosphere (Wide.RaysThroughSharedEdgesAndVerticesNeverMiss).
-static const float kEdgeBand = 1.0f / 65536, kEdgeError = 1.0f / 262144;  // 2^-16; 2^-18 = 64 epsilons
-
-// Moeller-Trumbore ("Fast, minimum storage ray/triangle intersection", 1997) on the 4 triangles of
-// a block: bit i set where lane i is hit at 0 < t < tmax; t, u, v per lane. The tests run on the
-// undivided values, with the sign of the determinant folded in, so the division is paid only when
-// a lane is hit. O: WideOps<4> for one block, WideOps<8> for two consecutive blocks at once (lanes
-// 4-7: the next block); load( row of b ) gives that row for O's lanes.
-// Rounding can put a ray through a shared edge outside both of its triangles (a crack), or just
-// inside an open edge that the watertight test puts it outside of. So a lane within the rounding
-// band (kEdgeBand) of an edge, on either side, goes to 'nearEdge', and the caller decides it with
-// the watertight test of the BVH (RetestLane): a ray through an edge or a vertex then hits what it
-// hits in BVH::Intersect. Cost, measured: BVH4_CPU and BVH8_CPU 1-10% slower, mostly 4-7% (the
-// band's bound; an interleaved A/B on samurai_monastry and bunny); the inner side of the band
-// another 1% (+0.3-0.5% instructions).
-template <class O, class Load> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, Load load, const typename O::V* o4,
-	const typename O::V* d4, float tmax, float* t, float* u, float* v, uint32_t& nearEdge )
+// What the triangle test reads for one block (PAIR false: 4 lanes) or, with AVX, two consecutive
+// blocks at once (PAIR true: 8 lanes, lanes 4-7 from the next block): the float and double ops,
+// a row of the block(s), a 4-lane ray constant widened to the lanes.
+template <bool PAIR> struct LaneIO
 {
-	typedef typename O::V V;
-	const V e1x = load( b.e1[0] ), e1y = load( b.e1[1] ), e1z = load( b.e1[2] );
-	const V e2x = load( b.e2[0] ), e2y = load( b.e2[1] ), e2z = load( b.e2[2] );
-	const V px = O::Sub( O::Mul( d4[1], e2z ), O::Mul( d4[2], e2y ) );
-	const V py = O::Sub( O::Mul( d4[2], e2x ), O::Mul( d4[0], e2z ) );
-	const V pz = O::Sub( O::Mul( d4[0], e2y ), O::Mul( d4[1], e2x ) );
-	const V det = O::Add( O::Add( O::Mul( e1x, px ), O::Mul( e1y, py ) ), O::Mul( e1z, pz ) );
-	const V tx = O::Sub( o4[0], load( b.v0[0] ) ), ty = O::Sub( o4[1], load( b.v0[1] ) ), tz = O::Sub( o4[2], load( b.v0[2] ) );
-	const V qx = O::Sub( O::Mul( ty, e1z ), O::Mul( tz, e1y ) );
-	const V qy = O::Sub( O::Mul( tz, e1x ), O::Mul( tx, e1z ) );
-	const V qz = O::Sub( O::Mul( tx, e1y ), O::Mul( ty, e1x ) );
-	const V uu = O::SignOf( O::Add( O::Add( O::Mul( tx, px ), O::Mul( ty, py ) ), O::Mul( tz, pz ) ), det );
-	const V vv = O::SignOf( O::Add( O::Add( O::Mul( d4[0], qx ), O::Mul( d4[1], qy ) ), O::Mul( d4[2], qz ) ), det );
-	const V tt = O::SignOf( O::Add( O::Add( O::Mul( e2x, qx ), O::Mul( e2y, qy ) ), O::Mul( e2z, qz ) ), det );
-	const V zero = O::Set( 0 ), adet = O::SignOf( det, det );  // |det|
-	auto sum = []( V x, V y, V z ) { return O::Add( O::Add( O::Abs( x ), O::Abs( y ) ), O::Abs( z ) ); };  // |x| + |y| + |z|
-	const V bound = O::Mul( sum( tx, ty, tz ), O::Add( sum( px, py, pz ), O::Mul( sum( d4[0], d4[1], d4[2] ), sum( e1x, e1y, e1z ) ) ) );
-	const V band = O::Max( O::Mul( adet, O::Set( kEdgeBand ) ), O::Mul( bound, O::Set( kEdgeError ) ) );
-	const V outer = O::Sub( zero, band ), ww = O::Sub( adet, O::Add( uu, vv ) );
-	const uint32_t loose = O::Less( zero, adet ) & O::LessEq( outer, uu ) & O::LessEq( outer, vv ) & O::LessEq( outer, ww ) &
-		O::Less( zero, tt ) & O::Less( tt, O::Mul( O::Set( tmax ), adet ) );
-	nearEdge = 0;
-	if (!loose) return 0;
-	uint32_t mask = loose & O::LessEq( band, uu ) & O::LessEq( band, vv ) & O::LessEq( band, ww );
-	nearEdge = loose & ~mask;
-	if (!mask) return 0;
-	const V inv = O::Div( O::Set( 1 ), adet ), ht = O::Mul( tt, inv );
-	mask &= O::Less( ht, O::Set( tmax ) );  // after rounding, too
-	O::Store( t, ht ), O::Store( u, O::Mul( uu, inv ) ), O::Store( v, O::Mul( vv, inv ) );
-	return mask;
+	typedef WideOps<4> O;
+	typedef WideOpsD<4> D;
+	static O::V Row( const float* row ) { return O::Load( row ); }
+	static O::V Quad( O::V q ) { return q; }
+};
+#if TINYBVH_SSE && defined( __AVX__ )
+template <> struct LaneIO<true>
+{
+	typedef WideOps<8> O;
+	typedef WideOpsD<8> D;
+	static O::V Row( const float* row )
+	{
+		const size_t next = sizeof( WideLeafBlock ) / sizeof( float );  // the same row of the next block
+		return _mm256_insertf128_ps( _mm256_castps128_ps256( _mm_load_ps( row ) ), _mm_load_ps( row + next ), 1 );
+	}
+	static O::V Quad( __m128 q ) { return _mm256_set_m128( q, q ); }
+};
+#endif
+
+// The shear of IntersectTriangleT, in float, operation for operation, on the lanes: z[i] and x, y
+// (xy[2i], xy[2i + 1]) of vertex i relative to the origin.
+template <class L, class Q> TINYBVH_INLINE void ShearLanes( const WideLeafBlock& b, const Q& w, typename L::O::V* xy, typename L::O::V* z )
+{
+	typedef typename L::O O;
+	const uint32_t kx = w.k[0], ky = w.k[1], kz = w.k[2];
+	const typename O::V okx = L::Quad( w.ok[0] ), oky = L::Quad( w.ok[1] ), okz = L::Quad( w.ok[2] ), sx = L::Quad( w.s[0] ), sy = L::Quad( w.s[1] );
+	for (int i = 0; i < 3; i++)
+	{
+		z[i] = O::Sub( L::Row( b.v[i][kz] ), okz );
+		xy[2 * i] = O::NegMulAdd( sx, z[i], O::Sub( L::Row( b.v[i][kx] ), okx ) );
+		xy[2 * i + 1] = O::NegMulAdd( sy, z[i], O::Sub( L::Row( b.v[i][ky] ), oky ) );
+	}
 }
 
-TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
-	float* t, float* u, float* v, uint32_t& nearEdge )
-{
-	return IntersectLanes<WideOps<4>>( b, []( const float* row ) { return WideOps<4>::Load( row ); }, o4, d4, tmax, t, u, v, nearEdge );
-}
-
-// The watertight test of [trav.common] on triangle prim, for a lane IntersectLanes left undecided,
-// on the input vertices (as BVH::Intersect sees them; the block's v0 + e1 may differ from v1 in the
-// last bit, and a shared vertex must be the same in all its triangles). Rare: kept out of line, so
-// the traversal loop carries none of its state.
+// IntersectTriangleT on the lanes, in double where it computes in double: the BVH's hits, with its
+// t, u and v. For the lanes IntersectLanes cannot decide; out of line, so that the hot path keeps
+// its values in registers.
+template <bool PAIR, class Q>
 #if defined( __GNUC__ ) || defined( __clang__ )
 __attribute__( ( noinline, cold ) )
 #endif
-inline bool RetestLane( const BVH& bvh, uint32_t prim, const Ray& ray, float& t, float& u, float& v )
+uint32_t ExactLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
 {
-	RayQueryT<float> q;
-	if (!SetupQueryT<float>( ray.O, ray.D, ray.rD, q )) return false;
-	const float *p0, *p1, *p2;
-	TriangleFetch{ bvh.verts, bvh.vertIdx }.Get( prim, p0, p1, p2 );
-	return IntersectTriangleT<float>( p0, p1, p2, q, t, u, v );
+	typedef LaneIO<PAIR> L;
+	typedef typename L::D D;
+	typedef typename D::V DV;
+	typename L::O::V xy[6], z[3];
+	ShearLanes<L>( b, w, xy, z );
+	DV x[3], y[3];
+	for (int i = 0; i < 3; i++) x[i] = D::From( xy[2 * i] ), y[i] = D::From( xy[2 * i + 1] );
+	// The products of floats are exact in double: one rounding, as in IntersectTriangleT.
+	const DV U = D::Sub( D::Mul( x[2], y[1] ), D::Mul( y[2], x[1] ) ), Vv = D::Sub( D::Mul( x[0], y[2] ), D::Mul( y[0], x[2] ) );
+	const DV Ww = D::Sub( D::Mul( x[1], y[0] ), D::Mul( y[1], x[0] ) ), zero = D::Set( 0 ), det = D::Add( D::Add( U, Vv ), Ww );
+	const uint32_t outside = D::Less( D::Min( D::Min( U, Vv ), Ww ), zero ) & D::Less( zero, D::Max( D::Max( U, Vv ), Ww ) );
+	uint32_t mask = D::NotEq( det, zero ) & ~outside;
+	if (!mask) return 0;
+	const DV num = D::MulAdd( Ww, D::From( z[2] ), D::MulAdd( Vv, D::From( z[1] ), D::Mul( U, D::From( z[0] ) ) ) );
+	const DV tt = D::Div( D::Mul( num, D::Set( w.sz ) ), det );
+	mask &= D::Less( zero, tt ) & D::Less( tt, D::Set( tmax ) );  // (NaN: neither)
+	if (mask) D::StoreFloat( t, tt ), D::StoreFloat( u, D::Div( Vv, det ) ), D::StoreFloat( v, D::Div( Ww, det ) );
+	return mask;
+}
+
+// The watertight test of IntersectTriangleT on the lanes of LaneIO<PAIR>: bit i set where lane i is
+// hit at 0 < t < tmax; t, u, v per lane. The shear is IntersectTriangleT's (ShearLanes). The edge
+// functions are evaluated in float with each product rounded on its own (Product): rounding is
+// monotonic, so a nonzero float edge function has the sign of the exact one (IntersectTriangleT's,
+// in double), and the lanes inside and outside are those of the BVH. Where a lane that is not
+// outside has an edge function of zero or NaN (a ray through an edge or a vertex, or an overflow),
+// ExactLanes decides the block; else t is computed in float (it differs from the BVH's t in the
+// last bits). Unused and degenerate lanes repeat a used lane of their block (ConvertFrom).
+// Measured against the Moeller-Trumbore test with a rounding band that this replaced (bench rays
+// of bunny and samurai_monastry, BVH8_CPU over BuildHQ, best of 4 alternating runs): primary rays
+// 4-8% faster, shadow rays 9-16%, diffuse rays 3-4% slower.
+template <bool PAIR, class Q> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+{
+	typedef typename LaneIO<PAIR>::O O;
+	typedef typename O::V V;
+	V xy[6], z[3];
+	ShearLanes<LaneIO<PAIR>>( b, w, xy, z );
+	const V ax = xy[0], ay = xy[1], bx = xy[2], by = xy[3], cx = xy[4], cy = xy[5];
+	const V U = O::Sub( O::Product( cx, by ), O::Product( cy, bx ) ), Vv = O::Sub( O::Product( ax, cy ), O::Product( ay, cx ) );
+	const V Ww = O::Sub( O::Product( bx, ay ), O::Product( by, ax ) ), zero = O::Set( 0 );
+	const V lo = O::Min( O::Min( U, Vv ), Ww ), hi = O::Max( O::Max( U, Vv ), Ww );
+	const uint32_t lanes = PAIR ? 0xff : 0xf, notOutside = ~( O::Less( lo, zero ) & O::Less( zero, hi ) ) & lanes;
+	// Inside: U, V, W nonzero, of one sign, and so is det = U + V + W. The others not outside (an
+	// edge function zero, or NaN, which makes det NaN) go to ExactLanes. (No early exit where every
+	// lane is outside: one unpredictable branch less, measured faster on diffuse rays.)
+	const V det = O::Add( O::Add( U, Vv ), Ww ), adet = O::Abs( det );
+	const uint32_t inside = ( O::Less( zero, lo ) | O::Less( hi, zero ) ) & ~O::NotEq( det, det );
+	if (notOutside & ~inside) return ExactLanes<PAIR>( b, w, tmax, t, u, v );
+	const V T = O::SignOf( O::Mul( O::Add( O::Add( O::Mul( U, z[0] ), O::Mul( Vv, z[1] ) ), O::Mul( Ww, z[2] ) ), O::Set( w.sz ) ), det );
+	uint32_t mask = inside & O::Less( zero, T ) & O::Less( T, O::Mul( O::Set( tmax ), adet ) );
+	if (!mask) return 0;
+	const V inv = O::Div( O::Set( 1 ), adet ), ht = O::Mul( T, inv );
+	mask &= O::Less( ht, O::Set( tmax ) );  // after rounding, too
+	O::Store( t, ht ), O::Store( u, O::Mul( O::Abs( Vv ), inv ) ), O::Store( v, O::Mul( O::Abs( Ww ), inv ) );
+	return mask;
+}
+
+template <class Q> TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+{
+	return IntersectLanes<false>( b, w, tmax, t, u, v );
 }
 
 // Leaves of more than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with
@@ -7130,23 +7289,13 @@ inline bool RetestLane( const BVH& bvh, uint32_t prim, const Ray& ray, float& t,
 // BVH4_CPU 1-8%). Pair( b ) is false where it cannot.
 #if TINYBVH_SSE && defined( __AVX__ )
 template <int W> inline bool Pair( const WideLeafBlock& b ) { return ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ) != 0; }
-inline uint32_t IntersectBlockPair( const WideLeafBlock& b, const WideOps<4>::V* o4, const WideOps<4>::V* d4, float tmax,
-	float* t, float* u, float* v, uint32_t& nearEdge )
+template <class Q> TINYBVH_INLINE uint32_t IntersectBlockPair( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
 {
-	const __m256 o8[3] = { _mm256_set_m128( o4[0], o4[0] ), _mm256_set_m128( o4[1], o4[1] ), _mm256_set_m128( o4[2], o4[2] ) };
-	const __m256 d8[3] = { _mm256_set_m128( d4[0], d4[0] ), _mm256_set_m128( d4[1], d4[1] ), _mm256_set_m128( d4[2], d4[2] ) };
-	const size_t next = sizeof( WideLeafBlock ) / sizeof( float );  // the same row of the next block
-	return IntersectLanes<WideOps<8>>( b, [next]( const float* row ) {
-		return _mm256_insertf128_ps( _mm256_castps128_ps256( _mm_load_ps( row ) ), _mm_load_ps( row + next ), 1 );
-	}, o8, d8, tmax, t, u, v, nearEdge );
+	return IntersectLanes<true>( b, w, tmax, t, u, v );
 }
 #else
 template <int W> inline bool Pair( const WideLeafBlock& ) { return false; }
-inline uint32_t IntersectBlockPair( const WideLeafBlock&, const WideOps<4>::V*, const WideOps<4>::V*, float, float*, float*, float*, uint32_t& nearEdge )
-{
-	nearEdge = 0;
-	return 0;
-}
+template <class Q> inline uint32_t IntersectBlockPair( const WideLeafBlock&, const Q&, float, float*, float*, float* ) { return 0; }
 #endif
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
@@ -7259,19 +7408,12 @@ template <int W> int32_t detail::WideCPU<W>::Intersect( Ray& ray ) const
 		{
 			alignas( 32 ) float tt[8], uu[8], vv[8];
 			const bool pair = Pair<W>( *b );
-			uint32_t nearEdge, mask = pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge );
+			uint32_t mask = pair ? IntersectBlockPair( *b, w, t, tt, uu, vv ) : IntersectBlock( *b, w, t, tt, uu, vv );
 			while (mask)
 			{
 				const uint32_t i = LowestBit( mask );
 				mask &= mask - 1;
 				if (tt[i] < t) t = tt[i], bu = uu[i], bv = vv[i], bestPrim = b[i >> 2].prim[i & 3] & ~CONTINUE_BIT, hit = true;
-			}
-			while (nearEdge)
-			{
-				const uint32_t i = LowestBit( nearEdge );
-				nearEdge &= nearEdge - 1;
-				const uint32_t prim = b[i >> 2].prim[i & 3] & ~CONTINUE_BIT;
-				if (RetestLane( bvh, prim, ray, t, bu, bv )) bestPrim = prim, hit = true;
 			}
 			const LeafBlock& last = b[pair ? 1 : 0];
 			b += pair ? 2 : 1;
@@ -7295,13 +7437,7 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 		while (true)
 		{
 			const bool pair = Pair<W>( *b );
-			uint32_t nearEdge;
-			if (pair ? IntersectBlockPair( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge ) : IntersectBlock( *b, w.o4, w.d4, t, tt, uu, vv, nearEdge )) return true;
-			for (float u, v; nearEdge; nearEdge &= nearEdge - 1)
-			{
-				const uint32_t i = LowestBit( nearEdge );
-				if (RetestLane( bvh, b[i >> 2].prim[i & 3] & ~CONTINUE_BIT, ray, t, u, v )) return true;
-			}
+			if (pair ? IntersectBlockPair( *b, w, t, tt, uu, vv ) : IntersectBlock( *b, w, t, tt, uu, vv )) return true;
 			const LeafBlock& last = b[pair ? 1 : 0];
 			b += pair ? 2 : 1;
 			if (!( last.prim[0] & CONTINUE_BIT )) return false;

@@ -1,19 +1,20 @@
 // test_wide.cpp - the wide layouts: MBVH<4>, MBVH<8> (collapsed trees, traced with the BVH's exact
-// tests) and BVH4_CPU, BVH8_CPU (SIMD nodes, float Moeller-Trumbore leaves). Every layout over every
+// tests) and BVH4_CPU, BVH8_CPU (SIMD nodes, SIMD watertight triangle leaves). Every layout over every
 // builder on every shared scene is checked ray by ray against the plain BVH it was made from and
 // against the brute-force oracle; plus deep trees, NaN / zero / axis-parallel rays, tiny scenes whose
 // leaves have empty lanes, refit, optimize, save / load and custom geometry (MBVH: traced through
 // the callbacks, as the BVH; the CPU layouts refuse it).
 //
 // Tolerance: MBVH must agree with the BVH on every ray (same box and triangle tests; on an exact tie
-// between two triangles the prim may differ, t may not). The CPU layouts use a float triangle test
-// whose t differs from the BVH's in the last bits, and which hands rays near an edge to the BVH's
-// watertight test: they must agree with the BVH on every hit, miss and occlusion too (t within the
+// between two triangles the prim may differ, t may not). The CPU layouts run the BVH's watertight
+// test in SIMD, in/out exactly as the BVH decides but t in float (last bits differ) except where an
+// edge function is zero (decided in double, as the BVH): they must agree with the BVH on every hit, miss and occlusion too (t within the
 // set's tolerance; other prims at equal t are counted and printed).
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <set>
 
 #include "shapes.h"
 #include "spheres.h"
@@ -210,14 +211,22 @@ TEST( Wide, CollapseFillsNodesAndKeepsEveryPrimitive )
 	b8.Build( mesh.tris.data(), mesh.triCount );
 	ASSERT_TRUE( b8.mbvh.Validate( &why ) ) << why;
 	EXPECT_LE( b8.mbvh.LeafCount(), m8.LeafCount() );  // small subtrees merged into one block
-	// every triangle in exactly one block lane; unused lanes have zero edges
+	// every triangle in exactly one block, each lane holding its prim's vertices; the unused lanes
+	// of a block repeat one of its used lanes
 	std::vector<int> seen( mesh.triCount, 0 );
-	for (uint32_t i = 0; i < b8.usedBlocks; i++) for (int l = 0; l < 4; l++)
+	for (uint32_t i = 0; i < b8.usedBlocks; i++)
 	{
 		const auto& bl = b8.block[i];
-		const bool used = bl.e1[0][l] != 0 || bl.e1[1][l] != 0 || bl.e1[2][l] != 0 || bl.e2[0][l] != 0 || bl.e2[1][l] != 0 || bl.e2[2][l] != 0;
-		const uint32_t prim = bl.prim[l] & 0x7fffffffu;
-		if (used) { ASSERT_LT( prim, mesh.triCount ); seen[prim]++; }
+		std::set<uint32_t> prims;
+		for (int l = 0; l < 4; l++)
+		{
+			const uint32_t prim = bl.prim[l] & 0x7fffffffu;
+			ASSERT_LT( prim, mesh.triCount );
+			prims.insert( prim );
+			for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++)
+				ASSERT_EQ( bl.v[k][a][l], mesh.tris[prim * 3 + k][a] ) << "block " << i << " lane " << l;
+		}
+		for (const uint32_t prim : prims) seen[prim]++;
 	}
 	for (uint32_t i = 0; i < mesh.triCount; i++) EXPECT_EQ( seen[i], 1 ) << "triangle " << i;
 	EXPECT_GT( b8.UsedBytes(), 0u );
@@ -444,8 +453,8 @@ TEST( Wide, AxisParallelRaysFarFromTheOrigin ) { AxisParallelRays( 1e9f ); }
 // Rays aimed at every vertex and edge midpoint of a closed icosphere (radius 1), from origins at
 // distance 'dist': none may miss in any layout, and t must be the BVH's. With the float test alone
 // a ray through a shared edge could miss both triangles when its origin is far from them (the bench
-// rays of samurai_monastry had 2 such rays in 1.36M, bunny 1 in 1.39M); the edge band of
-// IntersectLanes hands those lanes to the watertight test.
+// rays of samurai_monastry had 2 such rays in 1.36M, bunny 1 in 1.39M). IntersectLanes now runs the
+// watertight test itself (float edge functions exact in sign, the zero ones decided in double).
 TEST( Wide, RaysThroughSharedEdgesAndVerticesNeverMiss )
 {
 	const tbt::Shape sphere = tbt::Icosphere( 4 );
@@ -496,10 +505,59 @@ TEST( Wide, RaysThroughSharedEdgesAndVerticesNeverMiss )
 	}
 }
 
+// Rays exactly through the edges and vertices of a flat integer grid, straight down and straight
+// up: every edge function there is exactly zero, so IntersectLanes hands the blocks to ExactLanes,
+// the BVH's test in double. Inside the grid no ray may miss; on its open boundary hit or miss is
+// the BVH's; t, u and v are the BVH's bit for bit, and the prim is one that the BVH's test hits
+// there at that t (a ray through a shared edge hits both triangles at the same t).
+TEST( Wide, RaysExactlyThroughGridEdgesTakeTheExactTest )
+{
+	const int n = 8;  // n x n unit squares at z = 0, two triangles each (diagonal (i, j)-(i+1, j+1))
+	std::vector<float> f4;
+	auto put = [&]( int i, int j ) { f4.insert( f4.end(), { (float)i, (float)j, 0.0f, 0.0f } ); };
+	for (int j = 0; j < n; j++) for (int i = 0; i < n; i++)
+		put( i, j ), put( i + 1, j ), put( i + 1, j + 1 ), put( i, j ), put( i + 1, j + 1 ), put( i, j + 1 );
+	const uint32_t triCount = (uint32_t)( f4.size() / 12 );
+	WideSet s;
+	s.b8.Build( (const bvhvec4*)f4.data(), triCount );
+	ASSERT_TRUE( s.Convert() );
+	std::vector<tbt::ORay> rays;
+	for (int l = 0; l <= 2 * n; l++) for (int k = 0; k <= 2 * n; k++) for (const float dz : { -1.0f, 1.0f })
+		rays.push_back( tbt::MakeORay( k * 0.5f, l * 0.5f, -5 * dz, 0, 0, dz ) );  // vertices, edge and diagonal midpoints
+	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( s.b8.bvh, rays );
+	for (const char* name : { "BVH4_CPU", "BVH8_CPU" })
+	{
+		const std::vector<tbt::LibHit> got = name[3] == '4' ? tbt::TraceClosest( s.b4, rays ) : tbt::TraceClosest( s.b8, rays );
+		size_t inner = 0;
+		for (size_t i = 0; i < rays.size(); i++)
+		{
+			const float x = rays[i].o[0], y = rays[i].o[1];
+			const bool interior = x > 0 && x < n && y > 0 && y < n;
+			inner += interior ? 1 : 0;
+			if (interior)
+			{
+				ASSERT_TRUE( ref[i].hit ) << "the BVH missed inside the grid at " << x << ", " << y;
+			}
+			ASSERT_EQ( got[i].hit, ref[i].hit ) << name << " at " << x << ", " << y;
+			if (!ref[i].hit) continue;
+			EXPECT_EQ( got[i].t, ref[i].t ) << name << " at " << x << ", " << y;
+			// the prim it reports, alone: the BVH's test hits it there at the same t
+			tinybvh::BVH one;
+			one.Build( (const bvhvec4*)f4.data() + got[i].prim * 3, 1 );
+			const std::vector<tbt::LibHit> alone = tbt::TraceClosest( one, { rays[i] } );
+			ASSERT_TRUE( alone[0].hit ) << name << " reports prim " << got[i].prim << " at " << x << ", " << y;
+			EXPECT_EQ( alone[0].t, got[i].t );
+			EXPECT_EQ( alone[0].u, got[i].u );
+			EXPECT_EQ( alone[0].v, got[i].v );
+		}
+		EXPECT_GT( inner, rays.size() / 2 );
+	}
+}
+
 // Rays at the open edges of a curved patch (its boundary, where no neighbour catches a ray the
 // test rounds away) and at its inner edges and vertices, from near and far: hit or miss, occlusion
-// and t must be the BVH's, whose watertight test decides those rays. Lanes that the float test
-// passes within the rounding band inside an edge are decided by the watertight test too.
+// and t must be the BVH's, whose watertight test decides those rays (IntersectLanes: the float
+// edge functions have the exact signs; the zero ones go to ExactLanes).
 TEST( Wide, RaysAtOpenEdgesAgreeWithBVH )
 {
 	const int n = 6;  // n x n quads, two triangles each, over a height field
