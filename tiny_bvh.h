@@ -7253,7 +7253,7 @@ uint32_t ExactLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, f
 // Measured against the Moeller-Trumbore test with a rounding band that this replaced (bench rays
 // of bunny and samurai_monastry, BVH8_CPU over BuildHQ, best of 4 alternating runs): primary rays
 // 4-8% faster, shadow rays 9-16%, diffuse rays 3-4% slower.
-template <bool PAIR, class Q> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+template <bool PAIR, bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
 {
 	typedef typename LaneIO<PAIR>::O O;
 	typedef typename O::V V;
@@ -7272,16 +7272,16 @@ template <bool PAIR, class Q> TINYBVH_INLINE uint32_t IntersectLanes( const Wide
 	if (notOutside & ~inside) return ExactLanes<PAIR>( b, w, tmax, t, u, v );
 	const V T = O::SignOf( O::Mul( O::Add( O::Add( O::Mul( U, z[0] ), O::Mul( Vv, z[1] ) ), O::Mul( Ww, z[2] ) ), O::Set( w.sz ) ), det );
 	uint32_t mask = inside & O::Less( zero, T ) & O::Less( T, O::Mul( O::Set( tmax ), adet ) );
-	if (!mask) return 0;
+	if (!mask || ANY_HIT) return mask;  // (an any-hit query needs no t, u, v)
 	const V inv = O::Div( O::Set( 1 ), adet ), ht = O::Mul( T, inv );
 	mask &= O::Less( ht, O::Set( tmax ) );  // after rounding, too
 	O::Store( t, ht ), O::Store( u, O::Mul( O::Abs( Vv ), inv ) ), O::Store( v, O::Mul( O::Abs( Ww ), inv ) );
 	return mask;
 }
 
-template <class Q> TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+template <bool ANY_HIT = false, class Q> TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
 {
-	return IntersectLanes<false>( b, w, tmax, t, u, v );
+	return IntersectLanes<false, ANY_HIT>( b, w, tmax, t, u, v );
 }
 
 // Leaves of more than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with
@@ -7289,13 +7289,13 @@ template <class Q> TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& 
 // BVH4_CPU 1-8%). Pair( b ) is false where it cannot.
 #if TINYBVH_SSE && defined( __AVX__ )
 template <int W> inline bool Pair( const WideLeafBlock& b ) { return ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ) != 0; }
-template <class Q> TINYBVH_INLINE uint32_t IntersectBlockPair( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+template <bool ANY_HIT = false, class Q> TINYBVH_INLINE uint32_t IntersectBlockPair( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
 {
-	return IntersectLanes<true>( b, w, tmax, t, u, v );
+	return IntersectLanes<true, ANY_HIT>( b, w, tmax, t, u, v );
 }
 #else
 template <int W> inline bool Pair( const WideLeafBlock& ) { return false; }
-template <class Q> inline uint32_t IntersectBlockPair( const WideLeafBlock&, const Q&, float, float*, float*, float* ) { return 0; }
+template <bool ANY_HIT = false, class Q> inline uint32_t IntersectBlockPair( const WideLeafBlock&, const Q&, float, float*, float*, float* ) { return 0; }
 #endif
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
@@ -7437,7 +7437,7 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 		while (true)
 		{
 			const bool pair = Pair<W>( *b );
-			if (pair ? IntersectBlockPair( *b, w, t, tt, uu, vv ) : IntersectBlock( *b, w, t, tt, uu, vv )) return true;
+			if (pair ? IntersectBlockPair<true>( *b, w, t, tt, uu, vv ) : IntersectBlock<true>( *b, w, t, tt, uu, vv )) return true;
 			const LeafBlock& last = b[pair ? 1 : 0];
 			b += pair ? 2 : 1;
 			if (!( last.prim[0] & CONTINUE_BIT )) return false;
