@@ -1005,17 +1005,19 @@ namespace detail {
 /// Ebert 2017): the W child boxes of a node stored axis by axis, so one ray is tested against all W
 /// boxes with a few W-wide instructions; children hit are visited nearest first (sorted by entry
 /// distance). Leaves are inlined into their parent as references to blocks of 4 triangles in SoA
-/// form, tested at once with the BVH's watertight test (Woop, Benthin, Wald 2013) in SIMD: the same
-/// arithmetic in the same order, edge functions in double, so every ray hits what BVH::Intersect
-/// hits, with the same t, u and v (tests/test_wide.cpp compares them bit for bit). The blocks hold
-/// copies of the vertices; the vertices themselves are no longer read.
+/// form, tested at once with the BVH's watertight test (Woop, Benthin, Wald 2013) in SIMD
+/// (IntersectLanes): a ray is inside or outside a triangle exactly where BVH::Intersect says, and a
+/// ray exactly through an edge or a vertex is decided in double as the BVH decides it, with its t,
+/// u and v; elsewhere t is computed in float and differs from the BVH's in the last bits
+/// (tests/test_wide.cpp). Traversal reads only the nodes and blocks (the blocks hold copies of the
+/// vertices); bvh, under mbvh, still borrows the vertices, for Refit and conversion.
 /// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
 /// otherwise the same loop runs on plain C++ arrays (slower, same results).
 ///
 /// A leaf block, 160 bytes: 4 triangles in SoA form, v[k][a][i] coordinate a of vertex k of lane i.
 /// prim[i]: the triangle of lane i; the top bit of prim[0] (CONTINUE_BIT) says that the next block
-/// belongs to the same leaf. An unused lane, and the lane of a degenerate triangle (one that the
-/// BVH never hits), has three equal vertices: edge functions and determinant 0, never hit.
+/// belongs to the same leaf. An unused lane, and the lane of a degenerate triangle (which the BVH
+/// never hits), repeats a used lane of its block, vertices and prim; a block without one is zero.
 struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
 {
 	float v[3][3][4];
