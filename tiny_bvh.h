@@ -7281,24 +7281,24 @@ template <bool PAIR, bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectLan
 	return mask;
 }
 
-template <bool ANY_HIT = false, class Q> TINYBVH_INLINE uint32_t IntersectBlock( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
-{
-	return IntersectLanes<false, ANY_HIT>( b, w, tmax, t, u, v );
-}
-
 // Leaves of more than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with
 // leafPrims 8, bench_wide on bunny and samurai_monastry: BVH8_CPU 4-8% faster than block by block,
 // BVH4_CPU 1-8%). Pair( b ) is false where it cannot.
 #if TINYBVH_SSE && defined( __AVX__ )
 template <int W> inline bool Pair( const WideLeafBlock& b ) { return ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ) != 0; }
-template <bool ANY_HIT = false, class Q> TINYBVH_INLINE uint32_t IntersectBlockPair( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
-{
-	return IntersectLanes<true, ANY_HIT>( b, w, tmax, t, u, v );
-}
 #else
 template <int W> inline bool Pair( const WideLeafBlock& ) { return false; }
-template <bool ANY_HIT = false, class Q> inline uint32_t IntersectBlockPair( const WideLeafBlock&, const Q&, float, float*, float*, float* ) { return 0; }
 #endif
+// IntersectLanes on the block at b, or on it and the next one where pair (Pair( b )).
+template <bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectBlocks( const WideLeafBlock& b, bool pair, const Q& w, float tmax, float* t, float* u, float* v )
+{
+#if TINYBVH_SSE && defined( __AVX__ )
+	if (pair) return IntersectLanes<true, ANY_HIT>( b, w, tmax, t, u, v );
+#else
+	(void)pair;
+#endif
+	return IntersectLanes<false, ANY_HIT>( b, w, tmax, t, u, v );
+}
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
 // blocks and returns true on a hit closer than tmax, which it lowers.
@@ -7410,7 +7410,7 @@ template <int W> int32_t detail::WideCPU<W>::Intersect( Ray& ray ) const
 		{
 			alignas( 32 ) float tt[8], uu[8], vv[8];
 			const bool pair = Pair<W>( *b );
-			uint32_t mask = pair ? IntersectBlockPair( *b, w, t, tt, uu, vv ) : IntersectBlock( *b, w, t, tt, uu, vv );
+			uint32_t mask = IntersectBlocks<false>( *b, pair, w, t, tt, uu, vv );
 			while (mask)
 			{
 				const uint32_t i = LowestBit( mask );
@@ -7439,7 +7439,7 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 		while (true)
 		{
 			const bool pair = Pair<W>( *b );
-			if (pair ? IntersectBlockPair<true>( *b, w, t, tt, uu, vv ) : IntersectBlock<true>( *b, w, t, tt, uu, vv )) return true;
+			if (IntersectBlocks<true>( *b, pair, w, t, tt, uu, vv )) return true;
 			const LeafBlock& last = b[pair ? 1 : 0];
 			b += pair ? 2 : 1;
 			if (!( last.prim[0] & CONTINUE_BIT )) return false;
