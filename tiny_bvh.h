@@ -7351,10 +7351,24 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 		}
 		const uint32_t c0 = LowestBit( mask );
 		mask &= mask - 1;
-		if (mask == 0) { node = n.child[c0]; continue; }  // one child: no stack
+		// Closest hit, one or two children (most of the steps that enter any): one path, the
+		// nearer next, the other pushed only if there is one. One branch on the child count less:
+		// 1-3% faster on closest-hit rays (tinybvh_bench_ab); any hit: no gain, so kept as below.
+		if (!ANY_HIT && ( mask & ( mask - 1 ) ) == 0)
+		{
+			const uint32_t c1 = mask ? LowestBit( mask ) : c0;
+			const bool swap = dist[c1] < dist[c0];
+			const uint32_t nearC = swap ? c1 : c0, farC = swap ? c0 : c1;
+			stack[sp] = { n.child[farC], dist[farC] };  // (a stale slot above the stack where there is none)
+			fetch( n.child[farC] );
+			sp += mask != 0;
+			node = n.child[nearC];
+			continue;
+		}
+		if (mask == 0) { node = n.child[c0]; continue; }  // any hit, one child: no stack
 		const uint32_t c1 = LowestBit( mask );
 		mask &= mask - 1;
-		if (mask == 0)  // two (the common case): the nearer next, the other pushed
+		if (mask == 0)  // two: the nearer next, the other pushed
 		{
 			const bool swap = dist[c1] < dist[c0];
 			const uint32_t nearC = swap ? c1 : c0, farC = swap ? c0 : c1;
