@@ -34,3 +34,23 @@ if(embree_FOUND AND TARGET embree)
 else()
   message(STATUS "tinybvh: Embree 3 not found (find_package(embree 3 CONFIG)), skipping tinybvh_bench")
 endif()
+
+# ---- tinybvh_bench_ab: this tiny_bvh.h against a baseline version, in one program -----------------
+# Off unless TINYBVH_AB_BASELINE names a directory holding the baseline tiny_bvh.h (scripts/ab.sh
+# puts one from git there). Each version is compiled once, its namespace renamed (bench_ab_variant.cpp).
+set(TINYBVH_AB_BASELINE "" CACHE PATH "directory of the baseline tiny_bvh.h for tinybvh_bench_ab (empty: not built)")
+if(TINYBVH_AB_BASELINE)
+  if(NOT EXISTS "${TINYBVH_AB_BASELINE}/tiny_bvh.h")
+    message(FATAL_ERROR "TINYBVH_AB_BASELINE: no tiny_bvh.h in ${TINYBVH_AB_BASELINE}")
+  endif()
+  foreach(_ab base this)
+    add_library(tinybvh_ab_${_ab} OBJECT bench_ab_variant.cpp)
+    target_compile_definitions(tinybvh_ab_${_ab} PRIVATE TINYBVH_AB_NS=tinybvh_ab_${_ab})
+    target_link_libraries(tinybvh_ab_${_ab} PRIVATE tinybvh_isa)
+  endforeach()
+  target_include_directories(tinybvh_ab_base BEFORE PRIVATE "${TINYBVH_AB_BASELINE}")
+  target_include_directories(tinybvh_ab_this BEFORE PRIVATE "${PROJECT_SOURCE_DIR}")
+  add_executable(tinybvh_bench_ab bench_ab.cpp bench_rays.cpp $<TARGET_OBJECTS:tinybvh_ab_base> $<TARGET_OBJECTS:tinybvh_ab_this>)
+  target_link_libraries(tinybvh_bench_ab PRIVATE tinybvh::tinybvh tbx_common tinybvh_isa tinybvh_shared Threads::Threads)
+  target_compile_options(tinybvh_bench_ab PRIVATE "$<IF:$<CXX_COMPILER_ID:MSVC>,/W4,-Wall;-Wextra>")
+endif()
