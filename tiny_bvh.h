@@ -7353,7 +7353,8 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 		mask &= mask - 1;
 		// Closest hit, one or two children (most of the steps that enter any): one path, the
 		// nearer next, the other pushed only if there is one. One branch on the child count less:
-		// 1-3% faster on closest-hit rays (tinybvh_bench_ab); any hit: no gain, so kept as below.
+		// diffuse rays 3-5% faster, primary rays the same (tinybvh_bench_ab --fresh); any hit: no
+		// gain or a loss, so kept as below.
 		if (!ANY_HIT && ( mask & ( mask - 1 ) ) == 0)
 		{
 			const uint32_t c1 = mask ? LowestBit( mask ) : c0;
