@@ -7064,6 +7064,7 @@ template <int N> struct WideOpsD
 	TINYBVH_WIDE_OP( Add, x + y ) TINYBVH_WIDE_OP( Sub, x - y ) TINYBVH_WIDE_OP( Mul, x * y ) TINYBVH_WIDE_OP( Div, x / y )
 	TINYBVH_WIDE_OP( Max, x > y ? x : y ) TINYBVH_WIDE_OP( Min, x < y ? x : y )
 #undef TINYBVH_WIDE_OP
+	static V Product( V a, V b ) { return Mul( a, b ); }  // (of floats: exact)
 	static V MulAdd( V a, V b, V c ) { V r; for (int i = 0; i < N; i++) r.v[i] = detail::MulAdd( a.v[i], b.v[i], c.v[i] ); return r; }
 	static uint32_t Less( V a, V b ) { uint32_t m = 0; for (int i = 0; i < N; i++) m |= a.v[i] < b.v[i] ? 1u << i : 0; return m; }
 	static uint32_t NotEq( V a, V b ) { uint32_t m = 0; for (int i = 0; i < N; i++) m |= a.v[i] != b.v[i] ? 1u << i : 0; return m; }
@@ -7078,6 +7079,7 @@ template <> struct WideOpsD<4>
 	static V Add( V a, V b ) { return _mm256_add_pd( a, b ); }
 	static V Sub( V a, V b ) { return _mm256_sub_pd( a, b ); }
 	static V Mul( V a, V b ) { return _mm256_mul_pd( a, b ); }
+	static V Product( V a, V b ) { return _mm256_mul_pd( a, b ); }  // (of floats: exact)
 	static V Div( V a, V b ) { return _mm256_div_pd( a, b ); }
 	static V Max( V a, V b ) { return _mm256_max_pd( a, b ); }
 	static V Min( V a, V b ) { return _mm256_min_pd( a, b ); }
@@ -7102,7 +7104,8 @@ template <> struct WideOpsD<8>  // two halves of 4
 	static V From( __m256 f ) { return { H::From( _mm256_castps256_ps128( f ) ), H::From( _mm256_extractf128_ps( f, 1 ) ) }; }
 	static void StoreFloat( float* p, V a ) { H::StoreFloat( p, a.lo ), H::StoreFloat( p + 4, a.hi ); }
 #define TINYBVH_WIDE_OP( name ) static V name( V a, V b ) { return { H::name( a.lo, b.lo ), H::name( a.hi, b.hi ) }; }
-	TINYBVH_WIDE_OP( Add ) TINYBVH_WIDE_OP( Sub ) TINYBVH_WIDE_OP( Mul ) TINYBVH_WIDE_OP( Div ) TINYBVH_WIDE_OP( Max ) TINYBVH_WIDE_OP( Min )
+	TINYBVH_WIDE_OP( Add ) TINYBVH_WIDE_OP( Sub ) TINYBVH_WIDE_OP( Mul ) TINYBVH_WIDE_OP( Product ) TINYBVH_WIDE_OP( Div )
+	TINYBVH_WIDE_OP( Max ) TINYBVH_WIDE_OP( Min )
 #undef TINYBVH_WIDE_OP
 	static V MulAdd( V a, V b, V c ) { return { H::MulAdd( a.lo, b.lo, c.lo ), H::MulAdd( a.hi, b.hi, c.hi ) }; }
 	static uint32_t Less( V a, V b ) { return H::Less( a.lo, b.lo ) | H::Less( a.hi, b.hi ) << 4; }
@@ -7200,9 +7203,9 @@ template <> struct LaneIO<true>
 };
 #endif
 
-// The shear of IntersectTriangleT, in float, operation for operation, on the lanes: z[i] and x, y
-// (xy[2i], xy[2i + 1]) of vertex i relative to the origin.
-template <class L, class Q> TINYBVH_INLINE void ShearLanes( const WideLeafBlock& b, const Q& w, typename L::O::V* xy, typename L::O::V* z )
+// The shear of IntersectTriangleT, in float, operation for operation, on the lanes: x[i], y[i], z[i]
+// of vertex i relative to the origin.
+template <class L, class Q> TINYBVH_INLINE void ShearLanes( const WideLeafBlock& b, const Q& w, typename L::O::V* x, typename L::O::V* y, typename L::O::V* z )
 {
 	typedef typename L::O O;
 	const uint32_t kx = w.k[0], ky = w.k[1], kz = w.k[2];
@@ -7210,9 +7213,22 @@ template <class L, class Q> TINYBVH_INLINE void ShearLanes( const WideLeafBlock&
 	for (int i = 0; i < 3; i++)
 	{
 		z[i] = O::Sub( L::Row( b.v[i][kz] ), okz );
-		xy[2 * i] = O::NegMulAdd( sx, z[i], O::Sub( L::Row( b.v[i][kx] ), okx ) );
-		xy[2 * i + 1] = O::NegMulAdd( sy, z[i], O::Sub( L::Row( b.v[i][ky] ), oky ) );
+		x[i] = O::NegMulAdd( sx, z[i], O::Sub( L::Row( b.v[i][kx] ), okx ) );
+		y[i] = O::NegMulAdd( sy, z[i], O::Sub( L::Row( b.v[i][ky] ), oky ) );
 	}
+}
+
+// IntersectTriangleT's edge functions on the lanes (O: float or double ops), from the sheared
+// vertices, each product rounded on its own (O::Product); lo, hi: the smallest and the largest.
+template <class T> struct EdgeLanes { T U, V, W, lo, hi; };
+template <class O, class T> TINYBVH_INLINE EdgeLanes<T> EdgeFunctions( const T* x, const T* y )
+{
+	EdgeLanes<T> e;
+	e.U = O::Sub( O::Product( x[2], y[1] ), O::Product( y[2], x[1] ) );
+	e.V = O::Sub( O::Product( x[0], y[2] ), O::Product( y[0], x[2] ) );
+	e.W = O::Sub( O::Product( x[1], y[0] ), O::Product( y[1], x[0] ) );
+	e.lo = O::Min( O::Min( e.U, e.V ), e.W ), e.hi = O::Max( O::Max( e.U, e.V ), e.W );
+	return e;
 }
 
 // IntersectTriangleT on the lanes, in double where it computes in double: the BVH's hits, with its
@@ -7227,14 +7243,14 @@ uint32_t ExactLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, f
 	typedef LaneIO<PAIR> L;
 	typedef typename L::D D;
 	typedef typename D::V DV;
-	typename L::O::V xy[6], z[3];
-	ShearLanes<L>( b, w, xy, z );
+	typename L::O::V xf[3], yf[3], z[3];
+	ShearLanes<L>( b, w, xf, yf, z );
 	DV x[3], y[3];
-	for (int i = 0; i < 3; i++) x[i] = D::From( xy[2 * i] ), y[i] = D::From( xy[2 * i + 1] );
+	for (int i = 0; i < 3; i++) x[i] = D::From( xf[i] ), y[i] = D::From( yf[i] );
 	// The products of floats are exact in double: one rounding, as in IntersectTriangleT.
-	const DV U = D::Sub( D::Mul( x[2], y[1] ), D::Mul( y[2], x[1] ) ), Vv = D::Sub( D::Mul( x[0], y[2] ), D::Mul( y[0], x[2] ) );
-	const DV Ww = D::Sub( D::Mul( x[1], y[0] ), D::Mul( y[1], x[0] ) ), zero = D::Set( 0 ), det = D::Add( D::Add( U, Vv ), Ww );
-	const uint32_t outside = D::Less( D::Min( D::Min( U, Vv ), Ww ), zero ) & D::Less( zero, D::Max( D::Max( U, Vv ), Ww ) );
+	const EdgeLanes<DV> e = EdgeFunctions<D>( x, y );
+	const DV U = e.U, Vv = e.V, Ww = e.W, zero = D::Set( 0 ), det = D::Add( D::Add( U, Vv ), Ww );
+	const uint32_t outside = D::Less( e.lo, zero ) & D::Less( zero, e.hi );
 	uint32_t mask = D::NotEq( det, zero ) & ~outside;
 	if (!mask) return 0;
 	const DV num = D::MulAdd( Ww, D::From( z[2] ), D::MulAdd( Vv, D::From( z[1] ), D::Mul( U, D::From( z[0] ) ) ) );
@@ -7259,12 +7275,10 @@ template <bool PAIR, bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectLan
 {
 	typedef typename LaneIO<PAIR>::O O;
 	typedef typename O::V V;
-	V xy[6], z[3];
-	ShearLanes<LaneIO<PAIR>>( b, w, xy, z );
-	const V ax = xy[0], ay = xy[1], bx = xy[2], by = xy[3], cx = xy[4], cy = xy[5];
-	const V U = O::Sub( O::Product( cx, by ), O::Product( cy, bx ) ), Vv = O::Sub( O::Product( ax, cy ), O::Product( ay, cx ) );
-	const V Ww = O::Sub( O::Product( bx, ay ), O::Product( by, ax ) ), zero = O::Set( 0 );
-	const V lo = O::Min( O::Min( U, Vv ), Ww ), hi = O::Max( O::Max( U, Vv ), Ww );
+	V x[3], y[3], z[3];
+	ShearLanes<LaneIO<PAIR>>( b, w, x, y, z );
+	const EdgeLanes<V> e = EdgeFunctions<O>( x, y );
+	const V U = e.U, Vv = e.V, Ww = e.W, lo = e.lo, hi = e.hi, zero = O::Set( 0 );
 	const uint32_t lanes = PAIR ? 0xff : 0xf, notOutside = ~( O::Less( lo, zero ) & O::Less( zero, hi ) ) & lanes;
 	// Inside: U, V, W nonzero, of one sign, and so is det = U + V + W. The others not outside (an
 	// edge function zero, or NaN, which makes det NaN) go to ExactLanes. (No early exit where every
@@ -7351,11 +7365,11 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 		}
 		const uint32_t c0 = LowestBit( mask );
 		mask &= mask - 1;
-		// Closest hit, one or two children (most of the steps that enter any): one path, the
-		// nearer next, the other pushed only if there is one. One branch on the child count less:
-		// diffuse rays 3-5% faster, primary rays the same (tinybvh_bench_ab --fresh); any hit: no
-		// gain or a loss, so kept as below.
-		if (!ANY_HIT && ( mask & ( mask - 1 ) ) == 0)
+		// One or two children (most of the steps that enter any): the nearer next, the other pushed
+		// only if there is one. Closest hit takes one child here too: one branch on the child count
+		// less, diffuse rays 3-5% faster, primary rays the same (tinybvh_bench_ab --fresh); any hit
+		// measured no gain or a loss that way, so its single child takes the line below.
+		if (( mask & ( mask - 1 ) ) == 0 && ( !ANY_HIT || mask ))
 		{
 			const uint32_t c1 = mask ? LowestBit( mask ) : c0;
 			const bool swap = dist[c1] < dist[c0];
@@ -7367,18 +7381,7 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 			continue;
 		}
 		if (mask == 0) { node = n.child[c0]; continue; }  // any hit, one child: no stack
-		const uint32_t c1 = LowestBit( mask );
-		mask &= mask - 1;
-		if (mask == 0)  // two: the nearer next, the other pushed
-		{
-			const bool swap = dist[c1] < dist[c0];
-			const uint32_t nearC = swap ? c1 : c0, farC = swap ? c0 : c1;
-			stack[sp++] = { n.child[farC], dist[farC] };
-			fetch( n.child[farC] );
-			node = n.child[nearC];
-			continue;
-		}
-		mask |= ( 1u << c0 ) | ( 1u << c1 );
+		mask |= 1u << c0;  // three or more
 		// Any hit ends the query, so 3+ children are pushed unsorted: shadow rays 2-10% faster on BVH8_CPU
 		// (bench_wide, bunny and samurai_monastry). (Also unsorted for two: no gain.)
 		if (ANY_HIT)
