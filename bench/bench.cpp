@@ -109,19 +109,6 @@ void PrintHelp( const char* argv0 )
 		"Builders:", argv0, RTC_VERSION_STRING, (int)RTC_BUILD_MAX_PRIMITIVES_PER_LEAF );
 }
 
-std::vector<std::string> SplitList( const std::string& s )
-{
-	std::vector<std::string> out;
-	size_t a = 0;
-	while (a <= s.size())
-	{
-		const size_t b = std::min( s.find( ',', a ), s.size() );
-		if (b > a) out.push_back( s.substr( a, b - a ) );
-		a = b + 1;
-	}
-	return out;
-}
-
 bool Selected( const std::vector<std::string>& filter, const char* name )
 {
 	return filter.empty() || std::find( filter.begin(), filter.end(), name ) != filter.end();

@@ -17,6 +17,11 @@ namespace bench
 using tinybvh::bvhvec3;
 using tinybvh::bvhvec4;
 
+// ==== command lines ==================================================================================
+
+/// "a,b,,c" -> { "a", "b", "c" }: the comma lists of the bench programs' options.
+std::vector<std::string> SplitList( const std::string& s );
+
 // ==== scenes =========================================================================================
 
 /// A mesh to benchmark, from an OBJ file or meshed from a voxel world.

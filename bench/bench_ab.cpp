@@ -8,8 +8,8 @@
 #include "tiny_bvh.h"
 #include "bench.h"
 #include "bench_ab.h"
+#include "timer.h"
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -50,19 +50,6 @@ struct Options
 	bool fresh = false;
 };
 
-std::vector<std::string> SplitList( const char* s )
-{
-	std::vector<std::string> out;
-	std::string cur;
-	for (const char* p = s;; p++)
-	{
-		if (*p == ',' || *p == 0) { if (!cur.empty()) out.push_back( cur ); cur.clear(); }
-		else cur += *p;
-		if (!*p) break;
-	}
-	return out;
-}
-
 bool ParseArgs( int argc, char** argv, Options& o )
 {
 	for (int i = 1; i < argc; i++)
@@ -91,8 +78,6 @@ bool ParseArgs( int argc, char** argv, Options& o )
 	return ( o.builder == "Build" || o.builder == "BuildHQ" ) && o.passes > 0 && o.chunk > 0 && o.width > 0 && o.height > 0 &&
 		o.width % 16 == 0 && o.height % 16 == 0 && !o.layouts.empty() && !o.kinds.empty();
 }
-
-double Seconds() { return std::chrono::duration<double>( std::chrono::steady_clock::now().time_since_epoch() ).count(); }
 
 } // namespace
 
@@ -151,9 +136,9 @@ int main( int argc, char** argv )
 						{
 							const bool isBase = ( ( c + pass + turn ) & 1 ) == 0;  // who goes first alternates
 							std::copy( rays.begin() + s, rays.begin() + s + n, work.begin() );
-							const double t0 = Seconds();
+							const tbx::Timer timer;
 							const double sum = isBase ? tinybvh_ab_base_trace( base, work.data(), n, anyHit, opt.fresh ) : tinybvh_ab_this_trace( self, work.data(), n, anyHit, opt.fresh );
-							const double dt = Seconds() - t0;
+							const double dt = timer.Seconds();
 							( isBase ? pBase : pThis ) += dt;
 							if (pass == 0) ( isBase ? sumBase : sumThis ) += sum;
 						}

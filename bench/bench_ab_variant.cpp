@@ -38,14 +38,16 @@ template <class L> double TraceWith( const L& l, AbRay* rays, size_t n, bool any
 {
 	static_assert( sizeof( V::Ray ) == sizeof( AbRay ), "AbRay mirrors Ray" );
 	double sum = 0;
+	auto trace = [&]( V::Ray& r ) {
+		if (anyHit) sum += l.IsOccluded( r ) ? 1 : 0;
+		else l.Intersect( r ), sum += r.hit.t < 1e30f ? r.hit.t : 0;
+	};
 	for (size_t i = 0; i < n; i++)
 	{
 		V::Ray& stored = *reinterpret_cast<V::Ray*>( &rays[i] );
-		V::Ray made;
-		if (fresh) made = V::Ray( stored.O, stored.D, stored.hit.t );
-		V::Ray& r = fresh ? made : stored;
-		if (anyHit) sum += l.IsOccluded( r ) ? 1 : 0;
-		else l.Intersect( r ), sum += r.hit.t < 1e30f ? r.hit.t : 0;
+		if (!fresh) { trace( stored ); continue; }
+		V::Ray made( stored.O, stored.D, stored.hit.t );
+		trace( made );
 	}
 	return sum;
 }

@@ -28,6 +28,19 @@ using tinybvh::tinybvh_normalize;
 
 const char* const kRayKindName[RAY_KINDS] = { "primary", "tiled", "shadow", "diffuse" };
 
+std::vector<std::string> SplitList( const std::string& s )
+{
+	std::vector<std::string> out;
+	size_t a = 0;
+	while (a <= s.size())
+	{
+		const size_t b = std::min( s.find( ',', a ), s.size() );
+		if (b > a) out.push_back( s.substr( a, b - a ) );
+		a = b + 1;
+	}
+	return out;
+}
+
 // ==== scenes ========================================================================================
 
 namespace
