@@ -27,7 +27,7 @@ const char* kUsage =
 	"Times this tree's tiny_bvh.h against a baseline version linked into the same program: the same\n"
 	"rays (the bench's), in alternating chunks; single thread.\n"
 	"  --scene S [S ...]   scenes as tinybvh_bench takes them (default: bunny samurai_monastry)\n"
-	"  --layouts A,B       BVH, BVH4_CPU, BVH8_CPU, TLAS_BVH8 (a TLAS over one identity instance of a\n"
+	"  --layouts A,B       BVH, BVH_SoA, BVH4_CPU, BVH8_CPU, TLAS_BVH8 (a TLAS over one identity instance of a\n"
 	"                      BVH8_CPU: the instancing path) (default: BVH8_CPU,BVH4_CPU)\n"
 	"  --fresh             make each ray (Ray's constructor) just before tracing it, as a renderer does\n"
 	"  --builder B         Build or BuildHQ, the tree of every layout (default BuildHQ)\n"
@@ -73,7 +73,7 @@ bool ParseArgs( int argc, char** argv, Options& o )
 		else if (a == "--height" && more) o.height = (uint32_t)std::atoi( argv[++i] );
 		else return false;
 	}
-	for (const std::string& l : o.layouts) if (l != "BVH" && l != "BVH4_CPU" && l != "BVH8_CPU" && l != "TLAS_BVH8") return false;
+	for (const std::string& l : o.layouts) if (l != "BVH" && l != "BVH_SoA" && l != "BVH4_CPU" && l != "BVH8_CPU" && l != "TLAS_BVH8") return false;
 	for (const std::string& k : o.kinds) if (k != "primary" && k != "tiled" && k != "shadow" && k != "diffuse") return false;
 	return ( o.builder == "Build" || o.builder == "BuildHQ" ) && o.passes > 0 && o.chunk > 0 && o.width > 0 && o.height > 0 &&
 		o.width % 16 == 0 && o.height % 16 == 0 && !o.layouts.empty() && !o.kinds.empty();
@@ -104,7 +104,7 @@ int main( int argc, char** argv )
 		for (const std::string& layoutName : opt.layouts)
 		{
 			const int layout = layoutName == "BVH8_CPU" ? AB_LAYOUT_BVH8_CPU : layoutName == "BVH4_CPU" ? AB_LAYOUT_BVH4_CPU
-				: layoutName == "TLAS_BVH8" ? AB_LAYOUT_TLAS_BVH8 : AB_LAYOUT_BVH;
+				: layoutName == "TLAS_BVH8" ? AB_LAYOUT_TLAS_BVH8 : layoutName == "BVH_SoA" ? AB_LAYOUT_BVH_SOA : AB_LAYOUT_BVH;
 			void* base = tinybvh_ab_base_build( tris, scene.mesh.triCount, layout, builder );
 			void* self = tinybvh_ab_this_build( tris, scene.mesh.triCount, layout, builder );
 			for (const std::string& kindName : opt.kinds)

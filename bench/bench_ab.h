@@ -4,7 +4,7 @@
 #include <cstddef>
 #include <cstdint>
 
-enum AbLayout { AB_LAYOUT_BVH = 0, AB_LAYOUT_BVH4_CPU, AB_LAYOUT_BVH8_CPU, AB_LAYOUT_TLAS_BVH8 };  // TLAS_BVH8: a TLAS over one identity instance of a BVH8_CPU
+enum AbLayout { AB_LAYOUT_BVH = 0, AB_LAYOUT_BVH4_CPU, AB_LAYOUT_BVH8_CPU, AB_LAYOUT_TLAS_BVH8, AB_LAYOUT_BVH_SOA };  // TLAS_BVH8: a TLAS over one identity instance of a BVH8_CPU
 enum AbBuilder { AB_BUILD = 0, AB_BUILD_HQ };
 
 /// Ray's memory layout (64 bytes: O, mask, D, instIdx, rD, hit), as both versions define it.

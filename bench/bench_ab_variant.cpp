@@ -18,6 +18,7 @@ namespace V = TINYBVH_AB_NS;
 struct Tree
 {
 	V::BVH bvh;
+	V::BVH_SoA soa;
 	V::BVH4_CPU b4;
 	V::BVH8_CPU b8;
 	V::BVH tlas;  // AB_LAYOUT_TLAS_BVH8: one instance, identity transform, of b8
@@ -62,6 +63,7 @@ extern "C" void* AB_CAT( TINYBVH_AB_NS, _build )( const float* tris, unsigned n,
 	t->layout = layout;
 	const V::bvhvec4* v = reinterpret_cast<const V::bvhvec4*>( tris );
 	if (layout == AB_LAYOUT_BVH4_CPU) BuildWith( t->b4, builder, v, n );
+	else if (layout == AB_LAYOUT_BVH_SOA) BuildWith( t->soa, builder, v, n );
 	else if (layout == AB_LAYOUT_BVH8_CPU || layout == AB_LAYOUT_TLAS_BVH8) BuildWith( t->b8, builder, v, n );
 	else BuildWith( t->bvh, builder, v, n );
 	if (layout == AB_LAYOUT_TLAS_BVH8) t->tlas.Build( &t->inst, 1, t->blas, 1 );
@@ -72,6 +74,7 @@ extern "C" double AB_CAT( TINYBVH_AB_NS, _trace )( void* tree, AbRay* rays, size
 {
 	const Tree& t = *static_cast<Tree*>( tree );
 	if (t.layout == AB_LAYOUT_BVH4_CPU) return TraceWith( t.b4, rays, n, anyHit != 0, fresh != 0 );
+	if (t.layout == AB_LAYOUT_BVH_SOA) return TraceWith( t.soa, rays, n, anyHit != 0, fresh != 0 );
 	if (t.layout == AB_LAYOUT_BVH8_CPU) return TraceWith( t.b8, rays, n, anyHit != 0, fresh != 0 );
 	if (t.layout == AB_LAYOUT_TLAS_BVH8) return TraceWith( t.tlas, rays, n, anyHit != 0, fresh != 0 );
 	return TraceWith( t.bvh, rays, n, anyHit != 0, fresh != 0 );
