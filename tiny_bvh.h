@@ -47,9 +47,9 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit (also
                     BVH_Verbose, BVH_SoA, BVH_Double and MBVH); with SSE, BVH and BVH_SoA step two levels at a time
     [trav.packet]   BVH::Intersect256Rays
-    [trav.soa]      BVH_SoA::Intersect / IsOccluded
     [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
-    [trav.wide]     MBVH, BVH4_CPU and BVH8_CPU traversal
+    [trav.wide]     MBVH, BVH4_CPU and BVH8_CPU traversal; the 4-triangle leaf blocks' SIMD test
+    [trav.soa]      BVH_SoA::Intersect / IsOccluded (its leaves are blocks of [trav.wide])
     [trav.gpu]      traversal of the GPU layouts, shared with the OpenCL kernels (kernels/), and
                     their CPU Intersect / IsOccluded that run the same code
     [tlas]          TLAS build and traversal (float and double), the BLAS layout dispatch, IntersectSphere
@@ -124,7 +124,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     BVH::Intersect(ray)              closest hit into ray.hit; returns the traversal steps (see Intersect)
     BVH::IsOccluded(ray)             any hit with 0 < t < ray.hit.t
     BVH::Intersect256Rays(rays)      256 rays, one origin, (py*4+px)*16 + sy*4+sx order: packet traversal
-    BVH_SoA::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Refit / Optimize / Save / Load
+    BVH_SoA::Build / BuildHQ / BuildAVX / ConvertFrom(bvh) / Intersect / IsOccluded / Refit / Optimize / Save / Load /
+        UsedBytes: binary SSE traversal, leaves of SIMD-tested 4-triangle blocks
     BVH_Double::Build(dbl3 verts, n) / Build(getAABB dbl, n) / Intersect(RayEx) / IsOccluded(RayEx) / Validate
     MBVH<4|8>::Build / BuildHQ / BuildAVX / ConvertFrom(bvh, leafPrims) / Intersect / IsOccluded / Refit /
         Save / Load / SAHCost / NodeCount / LeafCount / Validate: the collapsed wide tree, exact tests
@@ -945,19 +946,43 @@ public:
 
 // ==== [layout.soa] =================================================================================
 
+namespace detail {
+/// A leaf block of BVH_SoA, BVH4_CPU and BVH8_CPU, 160 bytes: 4 triangles in SoA form, v[k][a][i]
+/// coordinate a of vertex k of lane i. prim[i]: the triangle of lane i; the top bit of prim[0]
+/// (CONTINUE_BIT) says that the next block belongs to the same leaf. An unused lane, and the lane
+/// of a degenerate triangle (which the BVH never hits), repeats a used lane of its block, vertices
+/// and prim; a block without one is zero. Tested 4 (with AVX 8) triangles at once by the BVH's
+/// watertight test in SIMD (IntersectLanes, [trav.wide]).
+struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
+{
+	static const uint32_t CONTINUE_BIT = 0x80000000u;
+	float v[3][3][4];
+	uint32_t prim[4];
+};
+} // namespace detail
+
 /// BVH_SoA: the binary BVH with both child boxes of an interior node stored in that node, per axis
 /// as [left min, left max, right min, right max] (structure of arrays), so one 64-byte line gives
 /// the ray everything it needs for a step and the SSE slab test reads its operands without the
 /// transposes BVH needs (the node of Aila and Laine 2009, "Understanding the Efficiency of Ray
 /// Traversal on GPUs", which stores the child boxes in the parent; original tinybvh's BVH_SoA).
-/// Leaves are not nodes: a child reference carries the leaf's primitive range, so a leaf costs no
-/// node fetch. Same hits as BVH::Intersect (same box and triangle tests, same order). Without SSE
-/// (TINYBVH_NO_SIMD or a non-x86 target) the same layout is traced with the scalar slab test.
+/// Leaves are not nodes: a child reference carries the leaf, so a leaf costs no node fetch. A
+/// triangle leaf is a run of 4-triangle blocks (detail::WideLeafBlock, as in BVH4_CPU / BVH8_CPU),
+/// tested 4 or 8 triangles at once with the BVH's watertight test in SIMD: same boxes, same order,
+/// and a ray is inside or outside a triangle exactly where BVH::Intersect says (a ray through an
+/// edge or a vertex is decided in double, as the BVH decides it); elsewhere t, u, v are computed in
+/// float and differ from the BVH's in the last bits. As the blocks make a leaf of up to 8 triangles
+/// about as cheap as one node step, ConvertFrom makes subtrees of up to 16 triangles one leaf where
+/// that lowers the cost (an SAH with the wide layouts' leaf costs, see kSoACollapse): bvhNode has
+/// fewer nodes than bvh. Custom geometry: bvh's tree as it is, leaves over primitive references,
+/// and the BVH's callbacks (the very hits and steps of bvh.Intersect). Without SSE (TINYBVH_NO_SIMD or a non-x86 target) the same
+/// layout is traced with the scalar slab test and the block test on plain arrays.
 class BVH_SoA : public BVHBase, public detail::ConvertedBuilds<BVH_SoA>
 {
 public:
 	/// 64 bytes. Child c (0 left, 1 right): box x in xxxx[2c .. 2c+1] (min, max), y, z likewise;
-	/// count[c] == 0: interior, node index child[c]; count[c] > 0: leaf over
+	/// count[c] == 0: interior, node index child[c]; count[c] > 0: a leaf of count[c] primitives,
+	/// triangles in block[child[c] ..] (its blocks: ( count[c] + 3 ) / 4), custom geometry over
 	/// bvh.primIdx[child[c] .. child[c] + count[c]).
 	struct TINYBVH_ALIGNED( 64 ) BVHNode
 	{
@@ -976,7 +1001,8 @@ public:
 	/// Converts source (copied into bvh first unless it is bvh itself). False (LastError) when out
 	/// of memory; the layout is then empty and every ray misses.
 	bool ConvertFrom( const BVH& source );
-	/// Closest hit, the same answer as bvh.Intersect; returns the same traversal steps as it.
+	/// Closest hit, the answer of bvh.Intersect (t, u, v in float: see above); returns the
+	/// traversal steps (fewer than bvh.Intersect's over the collapsed tree).
 	int32_t Intersect( Ray& ray ) const;
 	bool IsOccluded( const Ray& ray ) const;
 	/// After the vertices moved (same triangles, same order): bvh.Refit() and convert again. False
@@ -990,10 +1016,12 @@ public:
 
 	BVH bvh;                                 // the binary BVH this layout was converted from
 	BVHNode* bvhNode = nullptr;              // interior nodes; the root at 0 unless rootCount > 0
-	bvhvec4* tris = nullptr;                 // triangles: 3 vertices per primitive reference, in
-	                                         // bvh.primIdx order (nullptr for custom geometry)
-	uint32_t rootCount = 0;                  // > 0: the whole tree is one leaf over primIdx[0 .. rootCount)
-	uint32_t usedNodes = 0, allocatedNodes = 0;
+	detail::WideLeafBlock* block = nullptr;  // the triangle leaves (nullptr for custom geometry)
+	uint32_t rootCount = 0;                  // > 0: the whole tree is one leaf of rootCount primitives,
+	                                         // from block 0 or primitive reference 0
+	uint32_t usedNodes = 0, allocatedNodes = 0, usedBlocks = 0, allocatedBlocks = 0;
+	/// Bytes of this layout's own arrays (nodes and leaf blocks), without bvh.
+	size_t UsedBytes() const { return (size_t)usedNodes * sizeof( BVHNode ) + (size_t)usedBlocks * sizeof( detail::WideLeafBlock ); }
 };
 
 // ==== [layout.bvh4cpu] =============================================================================
@@ -1013,16 +1041,6 @@ namespace detail {
 /// vertices); bvh, under mbvh, still borrows the vertices, for Refit and conversion.
 /// Without TINYBVH_NO_SIMD and with SSE (W = 4) or AVX (W = 8) at compile time the tests use SIMD;
 /// otherwise the same loop runs on plain C++ arrays (slower, same results).
-///
-/// A leaf block, 160 bytes: 4 triangles in SoA form, v[k][a][i] coordinate a of vertex k of lane i.
-/// prim[i]: the triangle of lane i; the top bit of prim[0] (CONTINUE_BIT) says that the next block
-/// belongs to the same leaf. An unused lane, and the lane of a degenerate triangle (which the BVH
-/// never hits), repeats a used lane of its block, vertices and prim; a block without one is zero.
-struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
-{
-	float v[3][3][4];
-	uint32_t prim[4];
-};
 template <int W> class WideCPU : public BVHBase
 {
 public:
@@ -1037,7 +1055,7 @@ public:
 		uint32_t dummy[W];  // pads to a multiple of 64 bytes
 	};
 	typedef WideLeafBlock LeafBlock;
-	static const uint32_t LEAF_BIT = 0x80000000u, CONTINUE_BIT = 0x80000000u;
+	static const uint32_t LEAF_BIT = 0x80000000u, CONTINUE_BIT = WideLeafBlock::CONTINUE_BIT;
 	WideCPU( BVHContext ctx, BVHLayout id ) : BVHBase( ctx ), mbvh( ctx ) { layout = id; }
 	WideCPU( const WideCPU& ) = delete;
 	WideCPU& operator=( const WideCPU& ) = delete;
@@ -4687,6 +4705,43 @@ template <int W> bool WideCPU<W>::ConvertFrom( const BVH& source )
 
 template <class R> inline bool Degenerate( const R* a, const R* b, const R* c );  // [trav.common]
 
+// The triangles of bvh's primitive references first .. first + count as ( count + 3 ) / 4 leaf
+// blocks at out, all but the last with CONTINUE_BIT; returns their number. A degenerate triangle
+// (never hit, see IntersectTriangleT) and the unused lanes of the last block repeat a used lane of
+// their block, vertices and prim (the same hit twice changes nothing; a zero lane would send every
+// block to the double test of IntersectLanes); where a block has none, its lanes stay zero (never
+// hit).
+inline uint32_t EmitLeafBlocks( const BVH& bvh, const uint32_t* refs, uint32_t count, WideLeafBlock* out )
+{
+	const uint32_t blocks = ( count + 3 ) / 4;
+	memset( out, 0, blocks * sizeof( WideLeafBlock ) );
+	for (uint32_t j = 0; j < blocks; j++)
+	{
+		WideLeafBlock& b = out[j];
+		int used[4], n = 0;
+		for (uint32_t lane = 0; lane < 4 && j * 4 + lane < count; lane++)
+		{
+			const uint32_t prim = refs[j * 4 + lane];
+			uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
+			if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
+			const float* v[3] = { VertexAt( bvh.verts, vi[0] ), VertexAt( bvh.verts, vi[1] ), VertexAt( bvh.verts, vi[2] ) };  // x, y, z
+			b.prim[lane] = prim;
+			if (Degenerate( v[0], v[1], v[2] )) continue;
+			for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++) b.v[k][a][lane] = v[k][a];
+			used[n++] = (int)lane;
+		}
+		for (int lane = 0, u = 0; n > 0 && lane < 4; lane++)
+			if (u < n && used[u] == lane) u++;
+			else
+			{
+				for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++) b.v[k][a][lane] = b.v[k][a][used[0]];
+				b.prim[lane] = b.prim[used[0]];
+			}
+	}
+	for (uint32_t i = 0; i + 1 < blocks; i++) out[i].prim[0] |= WideLeafBlock::CONTINUE_BIT;
+	return blocks;
+}
+
 // MBVH<W> -> WideCPU<W>: one node per interior MBVH node (depth first, so children follow their
 // parent), its leaf children inlined as runs of 4-triangle blocks.
 template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
@@ -4711,38 +4766,9 @@ template <int W> bool WideCPU<W>::ConvertFrom( const MBVH<W>& source )
 	if (!grow( node, allocatedNodes, nodes ) || !grow( block, allocatedBlocks, blocks )) return false;  // reported; rays miss
 	triCount = mbvh.triCount, idxCount = mbvh.idxCount, aabbMin = mbvh.aabbMin, aabbMax = mbvh.aabbMax;
 	c_trav = mbvh.c_trav, c_int = mbvh.c_int;
-	// A leaf's triangles, 4 per block. A degenerate triangle (never hit, see IntersectTriangleT) and
-	// the unused lanes of the last block repeat a used lane of their block, vertices and prim (the
-	// same hit twice changes nothing; a zero lane would send every block to the double test of
-	// IntersectLanes); where a block has none, its lanes stay zero (never hit).
 	auto emitLeaf = [&]( const MNode& leaf ) {
-		const uint32_t first = usedBlocks, count = ( leaf.triCount + 3 ) / 4;
-		memset( block + first, 0, count * sizeof( LeafBlock ) );
-		for (uint32_t j = 0; j < count; j++)
-		{
-			LeafBlock& b = block[first + j];
-			int used[4], n = 0;
-			for (uint32_t lane = 0; lane < 4 && j * 4 + lane < leaf.triCount; lane++)
-			{
-				const uint32_t prim = bvh.primIdx[leaf.firstTri + j * 4 + lane];
-				uint32_t vi[3] = { prim * 3, prim * 3 + 1, prim * 3 + 2 };
-				if (bvh.vertIdx) for (int k = 0; k < 3; k++) vi[k] = bvh.vertIdx[vi[k]];
-				const float* v[3] = { VertexAt( bvh.verts, vi[0] ), VertexAt( bvh.verts, vi[1] ), VertexAt( bvh.verts, vi[2] ) };  // x, y, z
-				b.prim[lane] = prim;
-				if (Degenerate( v[0], v[1], v[2] )) continue;
-				for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++) b.v[k][a][lane] = v[k][a];
-				used[n++] = (int)lane;
-			}
-			for (int lane = 0, u = 0; n > 0 && lane < 4; lane++)
-				if (u < n && used[u] == lane) u++;
-				else
-				{
-					for (int k = 0; k < 3; k++) for (int a = 0; a < 3; a++) b.v[k][a][lane] = b.v[k][a][used[0]];
-					b.prim[lane] = b.prim[used[0]];
-				}
-		}
-		for (uint32_t i = 0; i + 1 < count; i++) block[first + i].prim[0] |= CONTINUE_BIT;
-		usedBlocks += count;
+		const uint32_t first = usedBlocks;
+		usedBlocks += EmitLeafBlocks( bvh, bvh.primIdx + leaf.firstTri, leaf.triCount, block + first );
 		return LEAF_BIT | first;
 	};
 	// Fills our node dst with the given MBVH children; interior ones are queued.
@@ -5761,9 +5787,9 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 //                               sets ref to the nearest node entered two levels down, pushes the
 //                               others and is false if none; Limit: what it takes for tmax; Width 4
 //                               sizes the stack (up to 3 pushes per step)
-// test( i, tmax ), for reference i, returns true on a hit closer than tmax, which it lowers (a
-// reference, not the primitive: BVH_SoA keeps its triangles in reference order). Ordered: the nearer
-// child first, the others pushed (wide: sorted, farthest deepest).
+// test( i, tmax ), for reference i (for BVH_SoA's triangles: a leaf's first block), returns true on
+// a hit closer than tmax, which it lowers. Ordered: the nearer child first, the others pushed (wide:
+// sorted, farthest deepest).
 
 template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry* stack, uint32_t& sp, Ref& node, const R tmax )
 {
@@ -6025,30 +6051,23 @@ inline void StoreHit( RayEx& ray, uint32_t prim, double t, double u, double v )
 #endif
 
 // Vertices of the triangle of primitive reference i: through the reference list and the user's
-// vertices (BVH), or from a copy kept in reference order (BVH_SoA: one fewer dependent load).
+// vertices.
 struct IndexedFetch
 {
 	TriangleFetch tri;
 	const uint32_t* primIdx;
 	template <class R> TINYBVH_INLINE void Get( uint32_t i, const R*& a, const R*& b, const R*& c ) const { tri.Get( primIdx[i], a, b, c ); }
 };
-struct RefOrderFetch
-{
-	const bvhvec4* tris;  // 3 per reference
-	TINYBVH_INLINE void Get( uint32_t i, const float*& a, const float*& b, const float*& c ) const
-	{
-		a = &tris[i * 3].x, b = &tris[i * 3 + 1].x, c = &tris[i * 3 + 2].x;
-	}
-};
 
 // Closest hit and any hit of one ray through a Tree over the primitives of owner (a BVH or a
 // BVH_Double: its idxCount and custom-geometry callbacks; fetch gives the vertices of a primitive
-// reference as R*). What BVH, BVH_SoA and BVH_Double share: they differ in Tree, fetch and R.
+// reference as R*). What BVH, BVH_Double, MBVH and BVH_SoA over custom geometry share: they differ in Tree,
+// fetch and R.
 // Forced inline as TraverseTree is: a TLAS then enters a BVH BLAS without a call (callgrind: 0.9%
 // fewer instructions per TLAS ray over BVH BLASes).
 // KINDS: which primitives an instantiation traces. kEitherPrims reads the owner's kind at run time;
 // kTrianglePrims and kCustomPrims serve callers that dispatched already, so that the per-octant
-// copies of BVH and BVH_SoA compile no custom-geometry loop.
+// copies of BVH compile no custom-geometry loop.
 enum PrimKinds { kEitherPrims, kTrianglePrims, kCustomPrims };
 template <PrimKinds KINDS = kEitherPrims, class Owner, class Fetch, class Tree, class RayT> TINYBVH_INLINE int32_t ClosestHit( const Owner& owner,
 	const Fetch& fetch, const Tree& tree, RayT& ray )
@@ -6510,176 +6529,6 @@ void BVH::Intersect256Rays( Ray* first ) const
 	context.free( heap, context.userdata );
 }
 
-// ==== [trav.soa] ===================================================================================
-// BVH_SoA: conversion (here, beside the traversal it serves) and the Tree accessor of TraverseTree.
-
-BVH_SoA::~BVH_SoA() { Free( bvhNode ), Free( tris ); }
-
-#ifndef NO_CUSTOM_GEOMETRY
-void BVH_SoA::Build( void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ), uint32_t primCount )
-{
-	bvh.Build( getAABB, primCount );
-	ConvertFrom( bvh );
-}
-#endif
-
-bool BVH_SoA::Refit()
-{
-	if (!bvh.Refit()) { Fail( bvh.LastError() ); return false; }
-	return ConvertFrom( bvh );
-}
-
-bool BVH_SoA::Optimize( uint32_t iterations, bool extreme )
-{
-	if (!bvh.Optimize( iterations, extreme )) { Fail( bvh.LastError() ); return false; }
-	return ConvertFrom( bvh );
-}
-
-bool BVH_SoA::Save( const char* fileName ) const
-{
-	if (bvh.Save( fileName )) return true;
-	Fail( bvh.LastError() );
-	return false;
-}
-
-bool BVH_SoA::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
-{
-	if (!bvh.Load( fileName, vertices, primCount ))
-	{
-		char why[sizeof( lastError )];
-		snprintf( why, sizeof( why ), "%s", bvh.LastError()[0] ? bvh.LastError() : "BVH_SoA::Load: BVH::Load failed" );
-		ConvertFrom( bvh );  // empty and usable
-		Fail( why );
-		return false;
-	}
-	return ConvertFrom( bvh );
-}
-
-bool BVH_SoA::ConvertFrom( const BVH& source )
-{
-	lastError[0] = 0;
-	if (&source != &bvh) bvh = source;
-	c_trav = bvh.c_trav, c_int = bvh.c_int, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
-	triCount = bvh.triCount, idxCount = bvh.idxCount, rootCount = 0, usedNodes = 0;
-	// One node per interior node of the source: at most half its slots (pairs), plus the root.
-	const uint32_t needed = bvh.usedNodes / 2 + 1;
-	if (needed > allocatedNodes || !bvhNode)
-	{
-		Free( bvhNode );
-		allocatedNodes = 0;
-		bvhNode = (BVHNode*)Allocate( (size_t)needed * sizeof( BVHNode ) );
-		if (!bvhNode) { idxCount = 0; return false; }  // reported; every ray misses
-		allocatedNodes = needed;
-	}
-	memset( bvhNode, 0, sizeof( BVHNode ) );
-	usedNodes = 1;
-	Free( tris );
-	tris = nullptr;
-	if (!bvh.bvhNode || bvh.idxCount == 0) return true;  // empty: rays miss (bvh.idxCount == 0)
-	if (!bvh.customGetAABB && bvh.verts)
-	{
-		// The triangles in reference order: a leaf's triangles are contiguous, no index to follow.
-		tris = (bvhvec4*)Allocate( (size_t)bvh.idxCount * 3 * sizeof( bvhvec4 ) );
-		if (!tris) { usedNodes = 0, idxCount = 0; return false; }
-		const detail::TriangleFetch fetch{ bvh.verts, bvh.vertIdx };
-		for (uint32_t i = 0; i < bvh.idxCount; i++)
-		{
-			const float *a, *b, *c;
-			fetch.Get( bvh.primIdx[i], a, b, c );
-			tris[i * 3] = bvhvec4( a[0], a[1], a[2], 0 ), tris[i * 3 + 1] = bvhvec4( b[0], b[1], b[2], 0 ), tris[i * 3 + 2] = bvhvec4( c[0], c[1], c[2], 0 );
-		}
-	}
-	if (bvh.bvhNode[0].isLeaf()) { rootCount = bvh.bvhNode[0].triCount; return true; }
-	// Depth first, so a subtree's nodes stay together as in the source.
-	struct Item { uint32_t from, to; } stack[TINYBVH_MAX_DEPTH + 2];
-	uint32_t sp = 0;
-	stack[sp++] = { 0, 0 };
-	while (sp > 0)
-	{
-		const Item it = stack[--sp];
-		BVHNode& out = bvhNode[it.to];
-		for (uint32_t c = 0; c < 2; c++)
-		{
-			const BVH::BVHNode& ch = bvh.bvhNode[bvh.bvhNode[it.from].leftFirst + c];
-			out.xxxx[2 * c] = ch.aabbMin.x, out.xxxx[2 * c + 1] = ch.aabbMax.x;
-			out.yyyy[2 * c] = ch.aabbMin.y, out.yyyy[2 * c + 1] = ch.aabbMax.y;
-			out.zzzz[2 * c] = ch.aabbMin.z, out.zzzz[2 * c + 1] = ch.aabbMax.z;
-			if (ch.isLeaf()) { out.child[c] = ch.leftFirst, out.count[c] = ch.triCount; continue; }
-			if (usedNodes >= allocatedNodes || sp >= TINYBVH_MAX_DEPTH + 2)
-			{
-				Fail( "BVH_SoA::ConvertFrom: the source BVH is malformed (see BVH::Validate)" );
-				usedNodes = 0, idxCount = 0;
-				return false;
-			}
-			out.child[c] = usedNodes, out.count[c] = 0;
-			stack[sp++] = { bvh.bvhNode[it.from].leftFirst + c, usedNodes++ };
-		}
-	}
-	return true;
-}
-
-namespace detail {
-
-// A Ref is a node index or a leaf's primitive range (count > 0); the root box is the source's.
-template <uint32_t OCT> struct SoATreeT  // for rays of octant OCT (see WithOctant)
-{
-	const BVH_SoA::BVHNode* nodes;
-	const uint32_t* primIdx;
-	const BVH::BVHNode* root;
-	uint32_t rootCount;
-	struct Ref { uint32_t index, count; };
-	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = { 0, rootCount }; return BoxEntry( *root, q, tmax ) != kMiss; }
-	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const { first = r.index, count = r.count; return count > 0; }
-	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
-#if TINYBVH_SSE
-	typedef PairLimit Limit;
-	static constexpr bool TwoLevel = true;  // as the BVH: see EnterSlots
-	static constexpr uint32_t Width = 4;
-	template <bool SORTED, class Push> TINYBVH_INLINE bool Enter( Ref& node, const RayQuery& q, const Limit& limit, Push&& push ) const
-	{
-		const BVH_SoA::BVHNode& n = nodes[node.index];
-		const bool aInner = n.count[0] == 0, bInner = n.count[1] == 0;
-		const BVH_SoA::BVHNode &a = nodes[Choose( aInner, n.child[0], node.index )], &b = nodes[Choose( bInner, n.child[1], node.index )];  // the pairs read
-		const Ref slot[4] = { { a.child[0], a.count[0] }, { a.child[1], a.count[1] }, { b.child[0], b.count[0] }, { b.child[1], b.count[1] } };
-		__m128 lo[3], hi[3];
-		NearFarAxes<OCT>( a.xxxx, a.yyyy, a.zzzz, q, lo ), NearFarAxes<OCT>( b.xxxx, b.yyyy, b.zzzz, q, hi );
-		return EnterMask<SORTED>( lo, hi, aInner, bInner, slot, q, limit, node, push );
-	}
-#else
-	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
-	{
-		const BVH_SoA::BVHNode& n = nodes[r.index];
-		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
-		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
-		const float b2[8] = { n.xxxx[2], n.yyyy[2], n.zzzz[2], 0, n.xxxx[3], n.yyyy[3], n.zzzz[3], 0 };
-		d1 = BoxEntryT( b1, q, tmax ), d2 = BoxEntryT( b2, q, tmax );
-	}
-#endif
-};
-
-} // namespace detail
-
-int32_t BVH_SoA::Intersect( Ray& ray ) const
-{
-	if (usedNodes == 0) return 0;
-	if (tris) return detail::WithOctant( ray, [&]( auto oct ) {
-		return detail::ClosestHit<detail::kTrianglePrims>( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
-	} );
-	// Custom geometry (no triangle copy): one instantiation, signs read at run time.
-	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
-	return detail::ClosestHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
-}
-
-bool BVH_SoA::IsOccluded( const Ray& ray ) const
-{
-	if (usedNodes == 0) return false;
-	if (tris) return detail::WithOctant( ray, [&]( auto oct ) {
-		return detail::AnyHit<detail::kTrianglePrims>( bvh, detail::RefOrderFetch{ tris }, detail::SoATreeT<oct.value>{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount }, ray );
-	} );
-	const detail::SoATreeT<detail::kAnyOctant> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
-	return detail::AnyHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
-}
-
 // ==== [trav.double] ================================================================================
 // BVH_Double: its build (here, beside the traversal it serves; see the class for the method) and
 // traversal, which is TraverseTree / ClosestHit / AnyHit instantiated in double.
@@ -7113,15 +6962,26 @@ template <> struct WideOpsD<8>  // two halves of 4
 };
 #endif
 
+// What the triangle blocks' test (IntersectLanes) takes of a ray: the watertight test's constants
+// (see FillTriangleQueryT), broadcast to 4 lanes.
+struct LaneQuery
+{
+	WideOps<4>::V ok[3], s[2];  // origin on axes kx, ky, kz; shear sx, sy
+	float sz;
+	uint32_t k[3];              // kx, ky, kz
+};
+inline void FillLaneQuery( const RayQueryT<float>& q, LaneQuery& l )
+{
+	l.k[0] = q.kx, l.k[1] = q.ky, l.k[2] = q.kz, l.sz = q.sz;
+	l.ok[0] = WideOps<4>::Set( q.okx ), l.ok[1] = WideOps<4>::Set( q.oky ), l.ok[2] = WideOps<4>::Set( q.okz );
+	l.s[0] = WideOps<4>::Set( q.sx ), l.s[1] = WideOps<4>::Set( q.sy );
+}
+
 // Per-ray constants of the wide traversal: origin and reciprocal direction per axis, broadcast to W
-// lanes for the boxes; the near row of each axis; and the watertight test's constants (see
-// FillTriangleQueryT), broadcast to 4 lanes for the triangle blocks.
-template <int W> struct WideQuery
+// lanes for the boxes; the near row of each axis; and those of the triangle blocks (LaneQuery).
+template <int W> struct WideQuery : LaneQuery
 {
 	typename WideOps<W>::V rNear[3], rFar[3], orNear[3], orFar[3];  // o * r, o nudged for entries / exits
-	typename WideOps<4>::V ok[3], s[2];  // origin on axes kx, ky, kz; shear sx, sy
-	float sz;
-	uint32_t k[3];                       // kx, ky, kz
 	uint32_t nearRow[3];
 };
 
@@ -7151,9 +7011,7 @@ template <int W> inline bool SetupWideQuery( const Ray& ray, WideQuery<W>& w )
 	}
 	RayQueryT<float> q;
 	FillTriangleQueryT( ray.O, ray.D, ray.rD, q );
-	w.k[0] = q.kx, w.k[1] = q.ky, w.k[2] = q.kz, w.sz = q.sz;
-	w.ok[0] = WideOps<4>::Set( q.okx ), w.ok[1] = WideOps<4>::Set( q.oky ), w.ok[2] = WideOps<4>::Set( q.okz );
-	w.s[0] = WideOps<4>::Set( q.sx ), w.s[1] = WideOps<4>::Set( q.sy );
+	FillLaneQuery( q, w );
 	return true;
 }
 
@@ -7205,7 +7063,7 @@ template <> struct LaneIO<true>
 
 // The shear of IntersectTriangleT, in float, operation for operation, on the lanes: x[i], y[i], z[i]
 // of vertex i relative to the origin.
-template <class L, class Q> TINYBVH_INLINE void ShearLanes( const WideLeafBlock& b, const Q& w, typename L::O::V* x, typename L::O::V* y, typename L::O::V* z )
+template <class L> TINYBVH_INLINE void ShearLanes( const WideLeafBlock& b, const LaneQuery& w, typename L::O::V* x, typename L::O::V* y, typename L::O::V* z )
 {
 	typedef typename L::O O;
 	const uint32_t kx = w.k[0], ky = w.k[1], kz = w.k[2];
@@ -7234,11 +7092,11 @@ template <class O, class T> TINYBVH_INLINE EdgeLanes<T> EdgeFunctions( const T* 
 // IntersectTriangleT on the lanes, in double where it computes in double: the BVH's hits, with its
 // t, u and v. For the lanes IntersectLanes cannot decide; out of line, so that the hot path keeps
 // its values in registers.
-template <bool PAIR, class Q>
+template <bool PAIR>
 #if defined( __GNUC__ ) || defined( __clang__ )
 __attribute__( ( noinline, cold ) )
 #endif
-uint32_t ExactLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+uint32_t ExactLanes( const WideLeafBlock& b, const LaneQuery& w, float tmax, float* t, float* u, float* v )
 {
 	typedef LaneIO<PAIR> L;
 	typedef typename L::D D;
@@ -7271,7 +7129,7 @@ uint32_t ExactLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, f
 // Measured against the Moeller-Trumbore test with a rounding band that this replaced (bench rays
 // of bunny and samurai_monastry, BVH8_CPU over BuildHQ, best of 4 alternating runs): primary rays
 // 4-8% faster, shadow rays 9-16%, diffuse rays 3-4% slower.
-template <bool PAIR, bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, const Q& w, float tmax, float* t, float* u, float* v )
+template <bool PAIR, bool ANY_HIT> TINYBVH_INLINE uint32_t IntersectLanes( const WideLeafBlock& b, const LaneQuery& w, float tmax, float* t, float* u, float* v )
 {
 	typedef typename LaneIO<PAIR>::O O;
 	typedef typename O::V V;
@@ -7295,23 +7153,36 @@ template <bool PAIR, bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectLan
 	return mask;
 }
 
-// Leaves of more than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with
-// leafPrims 8, bench_wide on bunny and samurai_monastry: BVH8_CPU 4-8% faster than block by block,
-// BVH4_CPU 1-8%). Pair( b ) is false where it cannot.
-#if TINYBVH_SSE && defined( __AVX__ )
-template <int W> inline bool Pair( const WideLeafBlock& b ) { return ( b.prim[0] & WideCPU<W>::CONTINUE_BIT ) != 0; }
-#else
-template <int W> inline bool Pair( const WideLeafBlock& ) { return false; }
-#endif
-// IntersectLanes on the block at b, or on it and the next one where pair (Pair( b )).
-template <bool ANY_HIT, class Q> TINYBVH_INLINE uint32_t IntersectBlocks( const WideLeafBlock& b, bool pair, const Q& w, float tmax, float* t, float* u, float* v )
+// A leaf: its blocks from b on, while CONTINUE_BIT says the next one belongs to it. Leaves of more
+// than one block: with AVX, BVH8_CPU and BVH4_CPU test them two blocks at a time (with leafPrims 8,
+// bench_wide on bunny and samurai_monastry: BVH8_CPU 4-8% faster than block by block, BVH4_CPU
+// 1-8%). Closest hit: true on a hit closer than t, which it lowers, with its u, v and primitive; any
+// hit: true on a hit before t.
+template <bool ANY_HIT> TINYBVH_INLINE bool LeafHit( const WideLeafBlock* b, const LaneQuery& w, float& t, float& u, float& v, uint32_t& prim )
 {
+	constexpr uint32_t CONTINUE = WideLeafBlock::CONTINUE_BIT;
+	bool hit = false;
+	while (true)
+	{
+		alignas( 32 ) float tt[8], uu[8], vv[8];
 #if TINYBVH_SSE && defined( __AVX__ )
-	if (pair) return IntersectLanes<true, ANY_HIT>( b, w, tmax, t, u, v );
+		const bool pair = ( b->prim[0] & CONTINUE ) != 0;
+		uint32_t mask = pair ? IntersectLanes<true, ANY_HIT>( *b, w, t, tt, uu, vv ) : IntersectLanes<false, ANY_HIT>( *b, w, t, tt, uu, vv );
 #else
-	(void)pair;
+		const bool pair = false;
+		uint32_t mask = IntersectLanes<false, ANY_HIT>( *b, w, t, tt, uu, vv );
 #endif
-	return IntersectLanes<false, ANY_HIT>( b, w, tmax, t, u, v );
+		if (ANY_HIT && mask) return true;
+		while (mask)
+		{
+			const uint32_t i = LowestBit( mask );
+			mask &= mask - 1;
+			if (tt[i] < t) t = tt[i], u = uu[i], v = vv[i], prim = b[i >> 2].prim[i & 3] & ~CONTINUE, hit = true;
+		}
+		const WideLeafBlock& last = b[pair ? 1 : 0];
+		b += pair ? 2 : 1;
+		if (!( last.prim[0] & CONTINUE )) return hit;
+	}
 }
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
@@ -7421,26 +7292,7 @@ template <int W> int32_t detail::WideCPU<W>::Intersect( Ray& ray ) const
 	float tmax = ray.hit.t, bu = 0, bv = 0;
 	uint32_t bestPrim = 0;
 	bool found;
-	const int32_t steps = TraverseWide<false>( *this, w, tmax, [&]( uint32_t first, float& t ) {
-		bool hit = false;
-		const LeafBlock* b = block + first;
-		while (true)
-		{
-			alignas( 32 ) float tt[8], uu[8], vv[8];
-			const bool pair = Pair<W>( *b );
-			uint32_t mask = IntersectBlocks<false>( *b, pair, w, t, tt, uu, vv );
-			while (mask)
-			{
-				const uint32_t i = LowestBit( mask );
-				mask &= mask - 1;
-				if (tt[i] < t) t = tt[i], bu = uu[i], bv = vv[i], bestPrim = b[i >> 2].prim[i & 3] & ~CONTINUE_BIT, hit = true;
-			}
-			const LeafBlock& last = b[pair ? 1 : 0];
-			b += pair ? 2 : 1;
-			if (!( last.prim[0] & CONTINUE_BIT )) break;
-		}
-		return hit;
-	}, found );
+	const int32_t steps = TraverseWide<false>( *this, w, tmax, [&]( uint32_t first, float& t ) { return LeafHit<false>( block + first, w, t, bu, bv, bestPrim ); }, found );
 	if (found) StoreHit( ray, bestPrim, tmax, bu, bv );
 	return steps;
 }
@@ -7452,22 +7304,289 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 	float tmax = ray.hit.t;
 	bool found;
 	TraverseWide<true>( *this, w, tmax, [&]( uint32_t first, float& t ) {
-		alignas( 32 ) float tt[8], uu[8], vv[8];
-		const LeafBlock* b = block + first;
-		while (true)
-		{
-			const bool pair = Pair<W>( *b );
-			if (IntersectBlocks<true>( *b, pair, w, t, tt, uu, vv )) return true;
-			const LeafBlock& last = b[pair ? 1 : 0];
-			b += pair ? 2 : 1;
-			if (!( last.prim[0] & CONTINUE_BIT )) return false;
-		}
+		float u, v;
+		uint32_t prim;
+		return LeafHit<true>( block + first, w, t, u, v, prim );
 	}, found );
 	return found;
 }
 
 template class detail::WideCPU<4>;
 template class detail::WideCPU<8>;
+
+// ==== [trav.soa] ===================================================================================
+// BVH_SoA: conversion (here, beside the traversal it serves) and the Tree accessor of TraverseTree.
+
+BVH_SoA::~BVH_SoA() { Free( bvhNode ), Free( block ); }
+
+#ifndef NO_CUSTOM_GEOMETRY
+void BVH_SoA::Build( void ( *getAABB )( const unsigned, bvhvec3&, bvhvec3& ), uint32_t primCount )
+{
+	bvh.Build( getAABB, primCount );
+	ConvertFrom( bvh );
+}
+#endif
+
+bool BVH_SoA::Refit()
+{
+	if (!bvh.Refit()) { Fail( bvh.LastError() ); return false; }
+	return ConvertFrom( bvh );
+}
+
+bool BVH_SoA::Optimize( uint32_t iterations, bool extreme )
+{
+	if (!bvh.Optimize( iterations, extreme )) { Fail( bvh.LastError() ); return false; }
+	return ConvertFrom( bvh );
+}
+
+bool BVH_SoA::Save( const char* fileName ) const
+{
+	if (bvh.Save( fileName )) return true;
+	Fail( bvh.LastError() );
+	return false;
+}
+
+bool BVH_SoA::Load( const char* fileName, const bvhvec4* vertices, uint32_t primCount )
+{
+	if (!bvh.Load( fileName, vertices, primCount ))
+	{
+		char why[sizeof( lastError )];
+		snprintf( why, sizeof( why ), "%s", bvh.LastError()[0] ? bvh.LastError() : "BVH_SoA::Load: BVH::Load failed" );
+		ConvertFrom( bvh );  // empty and usable
+		Fail( why );
+		return false;
+	}
+	return ConvertFrom( bvh );
+}
+
+// Subtrees of at most kSoACollapse primitives may become one leaf (blocks tested two at a time with
+// AVX): the SAH-optimal choice of which, per binary node: a leaf costs its area times
+// WideCollapseCost::Leaf( prims ), an interior node kSoANodeCost times its area plus its children.
+static const uint32_t kSoACollapse = 16;
+static const float kSoANodeCost = 2.0f;
+
+bool BVH_SoA::ConvertFrom( const BVH& source )
+{
+	lastError[0] = 0;
+	if (&source != &bvh) bvh = source;
+	c_trav = bvh.c_trav, c_int = bvh.c_int, aabbMin = bvh.aabbMin, aabbMax = bvh.aabbMax;
+	triCount = bvh.triCount, idxCount = bvh.idxCount, rootCount = 0, usedNodes = usedBlocks = 0;
+	// One node per interior node of the source: at most half its slots (pairs), plus the root.
+	const uint32_t needed = bvh.usedNodes / 2 + 1;
+	if (needed > allocatedNodes || !bvhNode)
+	{
+		Free( bvhNode );
+		allocatedNodes = 0;
+		bvhNode = (BVHNode*)Allocate( (size_t)needed * sizeof( BVHNode ) );
+		if (!bvhNode) { idxCount = 0; return false; }  // reported; every ray misses
+		allocatedNodes = needed;
+	}
+	memset( bvhNode, 0, sizeof( BVHNode ) );
+	usedNodes = 1;
+	Free( block );
+	block = nullptr, allocatedBlocks = 0;
+	if (!bvh.bvhNode || bvh.idxCount == 0) return true;  // empty: rays miss (bvh.idxCount == 0)
+	const BVH::BVHNode* src = bvh.bvhNode;
+	const uint32_t slots = bvh.usedNodes;
+	auto malformed = [&]() {
+		Fail( "BVH_SoA::ConvertFrom: the source BVH is malformed (see BVH::Validate)" );
+		usedNodes = usedBlocks = 0, idxCount = 0;
+		return false;
+	};
+	uint8_t* asLeaf = nullptr;  // per source node: 1 where its subtree becomes one leaf (triangles)
+	if (!bvh.customGetAABB && bvh.verts)
+	{
+		// Per node: the cost of its subtree and its primitives (up to kSoACollapse + 1), computed
+		// in reverse depth-first order (children before parents).
+		uint32_t* order = (uint32_t*)Allocate( (size_t)slots * ( 2 * sizeof( uint32_t ) + sizeof( float ) + 1 ) );
+		if (!order) { usedNodes = 0, idxCount = 0; return false; }  // reported; every ray misses
+		uint32_t* prims = order + slots;
+		float* cost = (float*)( prims + slots );
+		asLeaf = (uint8_t*)( cost + slots );
+		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+		stack[sp++] = 0;
+		while (sp > 0 && count < slots)
+		{
+			const uint32_t i = stack[--sp];
+			order[count++] = i;
+			if (src[i].isLeaf()) continue;
+			if (src[i].leftFirst + 1 >= slots || sp + 2 > TINYBVH_MAX_DEPTH + 2) { Free( order ); return malformed(); }
+			stack[sp++] = src[i].leftFirst, stack[sp++] = src[i].leftFirst + 1;
+		}
+		if (sp > 0) { Free( order ); return malformed(); }  // more nodes reached than there are: a cycle
+		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
+		size_t blocks = 0;  // an upper bound: every leaf of the source in blocks of its own (and a
+		                    // block needs a reference: at most idxCount, whatever a malformed leaf says)
+		while (count-- > 0)
+		{
+			const uint32_t i = order[count];
+			const BVH::BVHNode& n = src[i];
+			const float area = (float)( detail::HalfArea( n.aabbMin, n.aabbMax ) * invRoot );
+			asLeaf[i] = n.isLeaf();
+			if (n.isLeaf())
+			{
+				prims[i] = std::min( n.triCount, kSoACollapse + 1 ), cost[i] = area * (float)detail::WideCollapseCost::Leaf( n.triCount );
+				blocks += ( (size_t)n.triCount + 3 ) / 4;
+				continue;
+			}
+			const uint32_t l = n.leftFirst, r = l + 1;
+			prims[i] = std::min( prims[l] + prims[r], kSoACollapse + 1 );
+			const float asNode = kSoANodeCost * area + cost[l] + cost[r];
+			const float leafCost = prims[i] <= kSoACollapse ? area * (float)detail::WideCollapseCost::Leaf( prims[i] ) : asNode;
+			asLeaf[i] = leafCost < asNode, cost[i] = std::min( leafCost, asNode );
+		}
+		blocks = std::min( blocks, (size_t)bvh.idxCount );
+		block = (detail::WideLeafBlock*)Allocate( std::max( blocks, (size_t)1 ) * sizeof( detail::WideLeafBlock ) );
+		if (!block) { Free( order ), Free( block ), block = nullptr; usedNodes = 0, idxCount = 0; return false; }
+		allocatedBlocks = (uint32_t)blocks;
+		memmove( order, asLeaf, slots );  // keep only asLeaf, at the start of the allocation
+		asLeaf = (uint8_t*)order;
+	}
+	// The leaf at source node i (a leaf, or for triangles a subtree that becomes one): its first
+	// block, or primitive reference (custom geometry), and its primitives. False: malformed.
+	auto leaf = [&]( uint32_t i, uint32_t& ref, uint32_t& count ) {
+		const BVH::BVHNode& x = src[i];
+		uint32_t gathered[kSoACollapse];
+		const uint32_t* refs = gathered;
+		count = 0;
+		if (x.isLeaf())
+		{
+			if (x.leftFirst > bvh.idxCount || x.triCount > bvh.idxCount - x.leftFirst) return false;
+			ref = x.leftFirst, count = x.triCount, refs = bvh.primIdx + x.leftFirst;
+			if (!block) return true;
+		}
+		else
+		{
+			uint32_t stack[kSoACollapse], sp = 0;  // a subtree of at most kSoACollapse leaves
+			stack[sp++] = i;
+			while (sp > 0)
+			{
+				const BVH::BVHNode& y = src[stack[--sp]];
+				if (!y.isLeaf())
+				{
+					if (sp + 2 > kSoACollapse) return false;
+					stack[sp++] = y.leftFirst + 1, stack[sp++] = y.leftFirst;
+					continue;
+				}
+				if (y.leftFirst > bvh.idxCount || y.triCount > bvh.idxCount - y.leftFirst || y.triCount > kSoACollapse - count) return false;
+				for (uint32_t k = 0; k < y.triCount; k++) gathered[count++] = bvh.primIdx[y.leftFirst + k];
+			}
+		}
+		if (( count + 3 ) / 4 > allocatedBlocks - usedBlocks) return false;
+		ref = usedBlocks, usedBlocks += detail::EmitLeafBlocks( bvh, refs, count, block + usedBlocks );
+		return true;
+	};
+	auto done = [&]( bool ok ) { Free( asLeaf ); return ok ? true : malformed(); };
+	if (src[0].isLeaf()) { uint32_t ref; return done( leaf( 0, ref, rootCount ) ); }
+	// Depth first, so a subtree's nodes stay together as in the source.
+	struct Item { uint32_t from, to; } stack[TINYBVH_MAX_DEPTH + 2];
+	uint32_t sp = 0;
+	stack[sp++] = { 0, 0 };
+	while (sp > 0)
+	{
+		const Item it = stack[--sp];
+		BVHNode& out = bvhNode[it.to];
+		for (uint32_t c = 0; c < 2; c++)
+		{
+			const uint32_t i = src[it.from].leftFirst + c;
+			const BVH::BVHNode& ch = src[i];
+			out.xxxx[2 * c] = ch.aabbMin.x, out.xxxx[2 * c + 1] = ch.aabbMax.x;
+			out.yyyy[2 * c] = ch.aabbMin.y, out.yyyy[2 * c + 1] = ch.aabbMax.y;
+			out.zzzz[2 * c] = ch.aabbMin.z, out.zzzz[2 * c + 1] = ch.aabbMax.z;
+			if (ch.isLeaf() || ( asLeaf && asLeaf[i] ))
+			{
+				if (!leaf( i, out.child[c], out.count[c] )) return done( false );
+				continue;
+			}
+			if (usedNodes >= allocatedNodes || sp >= TINYBVH_MAX_DEPTH + 2) return done( false );
+			out.child[c] = usedNodes, out.count[c] = 0;
+			stack[sp++] = { i, usedNodes++ };
+		}
+	}
+	return done( true );
+}
+
+namespace detail {
+
+// A Ref is a node index or a leaf (count > 0); the root box is the source's. BLOCKS: triangle
+// leaves, whose blocks the primitive test takes as one (Leaf gives count 1: the leaf's first
+// block); else custom geometry, a leaf over primitive references.
+template <uint32_t OCT, bool BLOCKS> struct SoATreeT  // for rays of octant OCT (see WithOctant)
+{
+	const BVH_SoA::BVHNode* nodes;
+	const uint32_t* primIdx;
+	const BVH::BVHNode* root;
+	uint32_t rootCount;
+	struct Ref { uint32_t index, count; };
+	TINYBVH_INLINE bool Root( const RayQuery& q, float tmax, Ref& r ) const { r = { 0, rootCount }; return BoxEntry( *root, q, tmax ) != kMiss; }
+	TINYBVH_INLINE bool Leaf( Ref r, uint32_t& first, uint32_t& count ) const
+	{
+		first = r.index, count = BLOCKS ? r.count != 0 : r.count;
+		return r.count > 0;
+	}
+	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
+#if TINYBVH_SSE
+	typedef PairLimit Limit;
+	static constexpr bool TwoLevel = true;  // as the BVH: see EnterSlots
+	static constexpr uint32_t Width = 4;
+	template <bool SORTED, class Push> TINYBVH_INLINE bool Enter( Ref& node, const RayQuery& q, const Limit& limit, Push&& push ) const
+	{
+		const BVH_SoA::BVHNode& n = nodes[node.index];
+		const bool aInner = n.count[0] == 0, bInner = n.count[1] == 0;
+		const BVH_SoA::BVHNode &a = nodes[Choose( aInner, n.child[0], node.index )], &b = nodes[Choose( bInner, n.child[1], node.index )];  // the pairs read
+		const Ref slot[4] = { { a.child[0], a.count[0] }, { a.child[1], a.count[1] }, { b.child[0], b.count[0] }, { b.child[1], b.count[1] } };
+		__m128 lo[3], hi[3];
+		NearFarAxes<OCT>( a.xxxx, a.yyyy, a.zzzz, q, lo ), NearFarAxes<OCT>( b.xxxx, b.yyyy, b.zzzz, q, hi );
+		return EnterMask<SORTED>( lo, hi, aInner, bInner, slot, q, limit, node, push );
+	}
+#else
+	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	{
+		const BVH_SoA::BVHNode& n = nodes[r.index];
+		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
+		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
+		const float b2[8] = { n.xxxx[2], n.yyyy[2], n.zzzz[2], 0, n.xxxx[3], n.yyyy[3], n.zzzz[3], 0 };
+		d1 = BoxEntryT( b1, q, tmax ), d2 = BoxEntryT( b2, q, tmax );
+	}
+#endif
+};
+
+// Triangles: TraverseTree with the leaf blocks' test (LeafHit), closest or any hit.
+template <bool ANY_HIT, uint32_t OCT, class RayT> TINYBVH_INLINE int32_t SoABlocksHit( const BVH_SoA& s, RayT& ray )
+{
+	RayQuery q;
+	if (s.idxCount == 0 || !SetupQuery( ray, q )) return 0;
+	LaneQuery lanes;
+	FillLaneQuery( q, lanes );
+	float tmax = ray.hit.t, u = 0, v = 0;
+	uint32_t prim = 0;
+	bool found;
+	const SoATreeT<OCT, true> tree{ s.bvhNode, s.bvh.primIdx, s.bvh.bvhNode, s.rootCount };
+	const int32_t steps = TraverseTree<ANY_HIT>( tree, q, tmax, [&]( uint32_t first, float& t ) {
+		return LeafHit<ANY_HIT>( s.block + first, lanes, t, u, v, prim );
+	}, found );
+	if constexpr (!ANY_HIT) if (found) StoreHit( ray, prim, tmax, u, v );
+	return ANY_HIT ? (int32_t)found : steps;
+}
+
+} // namespace detail
+
+int32_t BVH_SoA::Intersect( Ray& ray ) const
+{
+	if (usedNodes == 0) return 0;
+	if (block) return detail::WithOctant( ray, [&]( auto oct ) { return detail::SoABlocksHit<false, oct.value>( *this, ray ); } );
+	// Custom geometry: one instantiation, signs read at run time.
+	const detail::SoATreeT<detail::kAnyOctant, false> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
+	return detail::ClosestHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
+}
+
+bool BVH_SoA::IsOccluded( const Ray& ray ) const
+{
+	if (usedNodes == 0) return false;
+	if (block) return detail::WithOctant( ray, [&]( auto oct ) { return detail::SoABlocksHit<true, oct.value>( *this, ray ) != 0; } );
+	const detail::SoATreeT<detail::kAnyOctant, false> tree{ bvhNode, bvh.primIdx, bvh.bvhNode, rootCount };
+	return detail::AnyHit( bvh, detail::IndexedFetch{ { bvh.verts, bvh.vertIdx }, bvh.primIdx }, tree, ray );
+}
 
 // ==== [trav.gpu] ===================================================================================
 // The traversals of the three GPU layouts and of TLAS_GPU (the BVH_GPU walk over instances, each

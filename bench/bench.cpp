@@ -280,10 +280,7 @@ template <int M> size_t LayoutBytes( const tinybvh::MBVH<M>& l )
 {
 	return (size_t)l.usedNodes * sizeof( typename tinybvh::MBVH<M>::MBVHNode ) + (size_t)l.bvh.idxCount * 4;
 }
-size_t LayoutBytes( const tinybvh::BVH_SoA& l )
-{
-	return (size_t)l.usedNodes * sizeof( tinybvh::BVH_SoA::BVHNode ) + (size_t)l.bvh.idxCount * 3 * sizeof( bvhvec4 );
-}
+size_t LayoutBytes( const tinybvh::BVH_SoA& l ) { return l.UsedBytes(); }
 size_t LayoutBytes( const tinybvh::BVH_GPU& l )
 {
 	return (size_t)l.usedNodes * sizeof( tinybvh::GPUNode2 ) + (size_t)l.bvh.idxCount * sizeof( tinybvh::GPUTriangle );

@@ -86,7 +86,10 @@ TEST_P( SceneBuild, PackedStridesNeedOnlyFloatAlignment )
 	reference.Build( mesh.tris.data(), n );
 	tinybvh::BVH8_CPU wideRef;
 	wideRef.Build( mesh.tris.data(), n );
+	tinybvh::BVH_SoA soaRef;
+	soaRef.Build( mesh.tris.data(), n );
 	const std::vector<tbt::LibHit> want = tbt::TraceClosest( reference, rays ), wantWide = tbt::TraceClosest( wideRef, rays );
+	const std::vector<tbt::LibHit> wantSoA = tbt::TraceClosest( soaRef, rays );
 	for (uint32_t stride : { 12u, 20u, 24u })
 	{
 		std::vector<uint8_t> bytes( (size_t)n * 3 * stride + 8, 0xff );  // 0xff..: NaN in the other attributes
@@ -106,7 +109,7 @@ TEST_P( SceneBuild, PackedStridesNeedOnlyFloatAlignment )
 		EXPECT_TRUE( tbt::IdenticalHits( wantWide, tbt::TraceClosest( wide, rays ), &why ) ) << "BVH8_CPU, stride " << stride << ": " << why;
 		tinybvh::BVH_SoA soa;
 		soa.Build( packed );
-		EXPECT_TRUE( tbt::IdenticalHits( want, tbt::TraceClosest( soa, rays ), &why ) ) << "BVH_SoA, stride " << stride << ": " << why;
+		EXPECT_TRUE( tbt::IdenticalHits( wantSoA, tbt::TraceClosest( soa, rays ), &why ) ) << "BVH_SoA, stride " << stride << ": " << why;
 	}
 	std::vector<uint8_t> bytes( (size_t)n * 3 * 16 + 16 );
 	const bvhvec4slice odd[2] = { bvhvec4slice( (const bvhvec4*)(const void*)( bytes.data() + 2 ), n * 3, 16 ),

@@ -498,4 +498,39 @@ int ThreadCount()
 	return ec ? -1 : n;
 }
 
+// ---- a layout against the plain BVH ----------------------------------------------------------------
+
+std::string LayoutDiff::Summary() const
+{
+	char s[200];
+	snprintf( s, sizeof( s ), "%zu rays: %zu hit/miss, %zu |dt| > tol, %zu occlusion differ (%zu other prim at the same t)", rays,
+		hitMiss, tDiff, occDiff, primDiff );
+	return s + ( first.empty() ? std::string() : "; first: " + first );
+}
+
+LayoutDiff CompareLayout( const std::vector<ORay>& rays, const std::vector<LibHit>& ref, const std::vector<uint8_t>& refOcc,
+	const std::vector<LibHit>& got, const std::vector<uint8_t>& occ, double tolT )
+{
+	LayoutDiff d;
+	d.rays = rays.size();
+	for (size_t i = 0; i < rays.size(); i++)
+	{
+		const LibHit &a = ref[i], &b = got[i];
+		bool bad = false;
+		if (a.hit != b.hit) d.hitMiss++, bad = true;
+		else if (a.hit && std::fabs( (double)a.t - b.t ) > tolT) d.tDiff++, bad = true;
+		else if (a.hit && a.prim != b.prim) d.primDiff++;
+		if (occ[i] != refOcc[i]) d.occDiff++, bad = true;
+		if (bad && d.first.empty())
+		{
+			char s[240];
+			const ORay& r = rays[i];
+			snprintf( s, sizeof( s ), "ray %zu O (%.9g %.9g %.9g) D (%.9g %.9g %.9g): BVH %d t %.9g prim %u occ %d, layout %d t %.9g prim %u occ %d",
+				i, r.o[0], r.o[1], r.o[2], r.d[0], r.d[1], r.d[2], a.hit, a.t, a.prim, refOcc[i], b.hit, b.t, b.prim, occ[i] );
+			d.first = s;
+		}
+	}
+	return d;
+}
+
 } // namespace tbt

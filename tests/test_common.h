@@ -102,6 +102,26 @@ template <class Layout> std::vector<uint8_t> TraceOccluded( const Layout& bvh, c
 	return out;
 }
 
+// ---- a layout against the plain BVH ----------------------------------------------------------------
+
+/// How a layout's answers differ from the reference's (the plain BVH's) on the same rays.
+struct LayoutDiff
+{
+	size_t rays = 0, hitMiss = 0, tDiff = 0, primDiff = 0, occDiff = 0;
+	std::string first;  // the first disagreement
+	size_t Bad() const { return hitMiss + tDiff + occDiff; }
+	std::string Summary() const;
+};
+/// Per ray: both hit or both miss, t within tolT, the same occlusion for occT; another prim at
+/// (nearly) the same t is counted in primDiff, not as bad (shared edges, coplanar duplicates).
+LayoutDiff CompareLayout( const std::vector<ORay>& rays, const std::vector<LibHit>& ref, const std::vector<uint8_t>& refOcc,
+	const std::vector<LibHit>& got, const std::vector<uint8_t>& occ, double tolT );
+template <class Layout> LayoutDiff CompareLayout( const Layout& layout, const std::vector<ORay>& rays, const std::vector<LibHit>& ref,
+	const std::vector<uint8_t>& refOcc, const std::vector<float>& occT, double tolT )
+{
+	return CompareLayout( rays, ref, refOcc, TraceClosest( layout, rays ), TraceOccluded( layout, rays, occT ), tolT );
+}
+
 // ---- checking against the oracle ------------------------------------------------------------------
 
 /// Counts and the first failures of a check. Acceptance rule, per ray: float oracle and library

@@ -1,8 +1,11 @@
 // test_soa.cpp - BVH_SoA against the plain BVH it is converted from and against the brute-force
 // oracle: every builder (Build, BuildHQ, BuildAVX, indexed Build, BuildQuick) on every shared scene
-// must give bit-identical closest hits (prim, t, u, v), the same traversal step counts and the same
-// occlusion answers as BVH; plus the odd inputs (empty, one triangle, NaN / zero / axis-parallel
-// rays), custom geometry, Refit, Optimize, Save / Load and an allocator that fails.
+// must give the closest hits of BVH (the same hit or miss, t within the scene's tolerance: its
+// leaves are 4-triangle blocks tested in SIMD, t computed in float, and small subtrees become one
+// leaf; another prim only at the same t) and the same occlusion answers; plus the odd inputs
+// (empty, one triangle, NaN / zero / axis-parallel rays), custom geometry (the BVH's own tests: the
+// very same hits and step counts), Refit, Optimize, Save / Load and an allocator that fails.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -58,22 +61,39 @@ std::vector<tbt::OHit> AsOracleHits( const std::vector<tbt::LibHit>& h )
 	return o;
 }
 
-// Closest hits, traversal step counts and occlusion of soa equal bvh's, ray by ray.
+// Closest hits (t within tolT) and occlusion of soa are bvh's, ray by ray.
 ::testing::AssertionResult SameAsBVH( const BVH& bvh, const BVH_SoA& soa, const std::vector<tbt::ORay>& rays, double extent )
 {
-	const std::vector<tbt::LibHit> want = tbt::TraceClosest( bvh, rays ), got = tbt::TraceClosest( soa, rays );
-	std::string why;
-	if (!tbt::IdenticalHits( want, got, &why )) return ::testing::AssertionFailure() << "closest hit: " << why;
-	for (size_t i = 0; i < rays.size(); i += 7)
-	{
-		Ray a = tbt::ToRay( rays[i] ), b = a;
-		const int32_t sa = bvh.Intersect( a ), sb = soa.Intersect( b );
-		if (sa != sb) return ::testing::AssertionFailure() << "ray " << i << ": BVH takes " << sa << " steps, BVH_SoA " << sb;
-	}
+	const std::vector<tbt::LibHit> want = tbt::TraceClosest( bvh, rays );
 	const std::vector<float> occT = tbt::OcclusionDistances( AsOracleHits( want ), extent, 77 );
-	const std::vector<uint8_t> occA = tbt::TraceOccluded( bvh, rays, occT ), occB = tbt::TraceOccluded( soa, rays, occT );
-	for (size_t i = 0; i < rays.size(); i++)
-		if (occA[i] != occB[i]) return ::testing::AssertionFailure() << "ray " << i << ": IsOccluded BVH " << (int)occA[i] << ", BVH_SoA " << (int)occB[i];
+	const tbt::LayoutDiff d = tbt::CompareLayout( soa, rays, want, tbt::TraceOccluded( bvh, rays, occT ), occT, 1e-4 * extent );
+	if (d.Bad() > 0) return ::testing::AssertionFailure() << d.Summary();
+	return ::testing::AssertionSuccess();
+}
+
+// The leaves of soa (nodes and the root leaf) hold bvh.idxCount primitive references in all; each
+// leaf's blocks lie in block[0 .. usedBlocks), and the subtrees collapsed into one leaf have at most
+// 16 (a leaf of the source may be larger); fewer nodes than the source's interior nodes (the
+// collapse happened). The tree's shape, against an independent walk of the layout.
+::testing::AssertionResult LeavesHoldEveryReference( const BVH& bvh, const BVH_SoA& soa )
+{
+	uint64_t refs = soa.rootCount;
+	uint32_t sourceLeafMax = 0, interior = 0;
+	for (uint32_t i = 0; i < bvh.usedNodes; i++) if (i != 1)
+	{
+		if (bvh.bvhNode[i].isLeaf()) sourceLeafMax = std::max( sourceLeafMax, bvh.bvhNode[i].triCount );
+		else interior++;
+	}
+	for (uint32_t i = 0; i < soa.usedNodes && soa.rootCount == 0; i++) for (int c = 0; c < 2; c++)
+	{
+		const uint32_t n = soa.bvhNode[i].count[c], first = soa.bvhNode[i].child[c];
+		if (n == 0) { if (first >= soa.usedNodes) return ::testing::AssertionFailure() << "node " << i << ": child " << first << " out of range"; continue; }
+		if (n > std::max( 16u, sourceLeafMax )) return ::testing::AssertionFailure() << "node " << i << ": a leaf of " << n << " primitives";
+		if (first + ( n + 3 ) / 4 > soa.usedBlocks) return ::testing::AssertionFailure() << "node " << i << ": blocks out of range";
+		refs += n;
+	}
+	if (refs != bvh.idxCount) return ::testing::AssertionFailure() << "leaves hold " << refs << " references, the BVH " << bvh.idxCount;
+	if (interior > 2 && soa.usedNodes >= interior) return ::testing::AssertionFailure() << soa.usedNodes << " nodes, no fewer than the BVH's " << interior;
 	return ::testing::AssertionSuccess();
 }
 
@@ -97,6 +117,7 @@ TEST_P( SoAScene, EveryBuilderGivesTheHitsOfThePlainBVH )
 		ASSERT_TRUE( soa.bvh.Validate() ) << name << " " << Name( b );
 		EXPECT_EQ( soa.bvh.usedNodes, bvh.usedNodes ) << name << " " << Name( b ) << ": not the same tree";
 		EXPECT_TRUE( SameAsBVH( bvh, soa, rays, bounds.extent ) ) << name << " " << Name( b );
+		EXPECT_TRUE( LeavesHoldEveryReference( bvh, soa ) ) << name << " " << Name( b );
 	}
 }
 
@@ -246,7 +267,7 @@ TEST( SoACustom, SpheresGiveTheHitsOfThePlainBVH )
 	bvh.Build( SphereBox, 1000 ), soa.Build( SphereBox, 1000 );
 	bvh.customIntersect = soa.bvh.customIntersect = SphereIntersect;
 	bvh.customIsOccluded = soa.bvh.customIsOccluded = SphereOccluded;
-	EXPECT_EQ( soa.tris, nullptr );
+	EXPECT_EQ( soa.block, nullptr );
 	std::vector<tbt::ORay> rays;
 	for (int i = 0; i < 4000; i++)
 	{
@@ -254,6 +275,14 @@ TEST( SoACustom, SpheresGiveTheHitsOfThePlainBVH )
 		rays.push_back( tbt::MakeORay( -1, a * 3, b * 3, 1, 0.3f * ( a - 0.5f ), 0.2f * ( b - 0.5f ) ) );
 	}
 	EXPECT_TRUE( SameAsBVH( bvh, soa, rays, 5.0 ) );
+	// custom geometry runs the BVH's own loop: the very same hits and traversal steps
+	std::string why;
+	EXPECT_TRUE( tbt::IdenticalHits( tbt::TraceClosest( bvh, rays ), tbt::TraceClosest( soa, rays ), &why ) ) << why;
+	for (size_t i = 0; i < rays.size(); i += 7)
+	{
+		Ray a = tbt::ToRay( rays[i] ), b = a;
+		EXPECT_EQ( bvh.Intersect( a ), soa.Intersect( b ) ) << "ray " << i;
+	}
 	size_t hits = 0;
 	for (const tbt::LibHit& h : tbt::TraceClosest( soa, rays )) hits += h.hit;
 	EXPECT_GT( hits, 100u );
@@ -294,6 +323,39 @@ TEST( SoAMaintenance, RefitOptimizeSaveLoad )
 	Ray r = tbt::ToRay( rays[0] );
 	EXPECT_EQ( wrong.Intersect( r ), 0 );
 	std::remove( file.c_str() );
+}
+
+// A malformed source (a cycle, a child or a leaf range out of bounds) is refused with a reason, the
+// layout then misses every ray, and a good source converts again.
+TEST( SoAOddInput, MalformedSourceIsRefused )
+{
+	const tbt::Shape cube = tbt::GridCube( 8 );
+	const std::vector<float> flat = cube.Flat4();
+	BVH good;
+	good.Build( (const bvhvec4*)flat.data(), cube.TriCount() );
+	ASSERT_FALSE( good.bvhNode[0].isLeaf() );
+	uint32_t inner = 0;  // an interior node below the root
+	for (uint32_t i = 2; i < good.usedNodes && !inner; i++) if (!good.bvhNode[i].isLeaf()) inner = i;
+	uint32_t leaf = 2;
+	while (!good.bvhNode[leaf].isLeaf()) leaf++;
+	for (int kind = 0; kind < 4; kind++)
+	{
+		BVH bad = good;
+		if (kind == 0) bad.bvhNode[inner].leftFirst = good.bvhNode[0].leftFirst;  // a cycle: back to the root's children
+		if (kind == 1) bad.bvhNode[inner].leftFirst = good.usedNodes + 10;      // children out of range
+		if (kind == 2) bad.bvhNode[leaf].leftFirst = good.idxCount;             // a leaf past primIdx
+		if (kind == 3) bad.bvhNode[leaf].triCount = 0xfffffff0u;                // a leaf of absurd size
+		BVH_SoA soa;
+		EXPECT_FALSE( soa.ConvertFrom( bad ) ) << kind;
+		EXPECT_NE( std::string( soa.LastError() ).find( "malformed" ), std::string::npos ) << kind << ": " << soa.LastError();
+		Ray r( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) );
+		EXPECT_EQ( soa.Intersect( r ), 0 ) << kind;
+		EXPECT_EQ( r.hit.t, 1e30f ) << kind;
+		EXPECT_FALSE( soa.IsOccluded( Ray( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) ) ) ) << kind;
+		ASSERT_TRUE( soa.ConvertFrom( good ) ) << kind << ": " << soa.LastError();
+		soa.Intersect( r );
+		EXPECT_FLOAT_EQ( r.hit.t, 2.0f ) << kind;
+	}
 }
 
 // An allocator that fails after a number of allocations.

@@ -26,48 +26,6 @@ namespace
 using tinybvh::bvhvec3;
 using tinybvh::bvhvec4;
 
-struct Diff
-{
-	size_t rays = 0, hitMiss = 0, tDiff = 0, primDiff = 0, occDiff = 0;
-	std::string first;  // the first disagreement
-	size_t Bad() const { return hitMiss + tDiff + occDiff; }
-	std::string Summary() const
-	{
-		char s[200];
-		snprintf( s, sizeof( s ), "%zu rays: %zu hit/miss, %zu |dt| > tol, %zu occlusion differ (%zu other prim at the same t)",
-			rays, hitMiss, tDiff, occDiff, primDiff );
-		return s + ( first.empty() ? std::string() : "; first: " + first );
-	}
-};
-
-// A layout's answers against the reference (the plain BVH's) on the same rays.
-template <class Layout> Diff Compare( const Layout& layout, const std::vector<tbt::ORay>& rays, const std::vector<tbt::LibHit>& ref,
-	const std::vector<uint8_t>& refOcc, const std::vector<float>& occT, double tolT )
-{
-	Diff d;
-	d.rays = rays.size();
-	const std::vector<tbt::LibHit> got = tbt::TraceClosest( layout, rays );
-	const std::vector<uint8_t> occ = tbt::TraceOccluded( layout, rays, occT );
-	for (size_t i = 0; i < rays.size(); i++)
-	{
-		const tbt::LibHit &a = ref[i], &b = got[i];
-		bool bad = false;
-		if (a.hit != b.hit) d.hitMiss++, bad = true;
-		else if (a.hit && std::fabs( (double)a.t - b.t ) > tolT) d.tDiff++, bad = true;
-		else if (a.hit && a.prim != b.prim) d.primDiff++;
-		if (occ[i] != refOcc[i]) d.occDiff++, bad = true;
-		if (bad && d.first.empty())
-		{
-			char s[240];
-			const tbt::ORay& r = rays[i];
-			snprintf( s, sizeof( s ), "ray %zu O (%.9g %.9g %.9g) D (%.9g %.9g %.9g): BVH %d t %.9g prim %u occ %d, layout %d t %.9g prim %u occ %d",
-				i, r.o[0], r.o[1], r.o[2], r.d[0], r.d[1], r.d[2], a.hit, a.t, a.prim, refOcc[i], b.hit, b.t, b.prim, occ[i] );
-			d.first = s;
-		}
-	}
-	return d;
-}
-
 // The four wide layouts made from one BVH (bvh8's), each validated.
 struct WideSet
 {
@@ -92,10 +50,10 @@ void CheckSet( const WideSet& s, const std::string& label, const std::vector<tbt
 {
 	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( s.b8.bvh, rays );
 	const std::vector<uint8_t> refOcc = tbt::TraceOccluded( s.b8.bvh, rays, occT );
-	const Diff d4 = Compare( s.m4, rays, ref, refOcc, occT, tolT ), d8 = Compare( s.m8, rays, ref, refOcc, occT, tolT );
+	const tbt::LayoutDiff d4 = tbt::CompareLayout( s.m4, rays, ref, refOcc, occT, tolT ), d8 = tbt::CompareLayout( s.m8, rays, ref, refOcc, occT, tolT );
 	EXPECT_EQ( d4.Bad(), 0u ) << label << " MBVH<4>: " << d4.Summary();
 	EXPECT_EQ( d8.Bad(), 0u ) << label << " MBVH<8>: " << d8.Summary();
-	const Diff c4 = Compare( s.b4, rays, ref, refOcc, occT, tolT ), c8 = Compare( s.b8, rays, ref, refOcc, occT, tolT );
+	const tbt::LayoutDiff c4 = tbt::CompareLayout( s.b4, rays, ref, refOcc, occT, tolT ), c8 = tbt::CompareLayout( s.b8, rays, ref, refOcc, occT, tolT );
 	EXPECT_EQ( c4.Bad(), 0u ) << label << " BVH4_CPU: " << c4.Summary();
 	EXPECT_EQ( c8.Bad(), 0u ) << label << " BVH8_CPU: " << c8.Summary();
 	if (print)
@@ -693,10 +651,10 @@ TEST( Wide, RefitFollowsMovedVertices )
 	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( fresh, rays );
 	const std::vector<float> occT( rays.size(), 4.0f );
 	const std::vector<uint8_t> refOcc = tbt::TraceOccluded( fresh, rays, occT );
-	EXPECT_EQ( Compare( b8, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
-	EXPECT_EQ( Compare( b4, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
-	EXPECT_EQ( Compare( b8.mbvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
-	EXPECT_EQ( Compare( b8.bvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	EXPECT_EQ( tbt::CompareLayout( b8, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	EXPECT_EQ( tbt::CompareLayout( b4, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	EXPECT_EQ( tbt::CompareLayout( b8.mbvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
+	EXPECT_EQ( tbt::CompareLayout( b8.bvh, rays, ref, refOcc, occT, 1e-5 ).Bad(), 0u );
 	// a tree with clipped leaves (BuildHQ) refuses, and stays as it was
 	tinybvh::BVH8_CPU hq;
 	hq.BuildHQ( (const bvhvec4*)f4.data(), n );
@@ -721,7 +679,7 @@ TEST( Wide, OptimizeKeepsHitsAndDoesNotRaiseSAH )
 	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( tbt::Floats( mesh.tris ), mesh.triCount, bounds, 5000, 55 );
 	const std::vector<float> occT( rays.size(), (float)bounds.extent * 0.3f );
 	const std::vector<tbt::LibHit> ref = tbt::TraceClosest( b8.bvh, rays );
-	EXPECT_EQ( Compare( b8, rays, ref, tbt::TraceOccluded( b8.bvh, rays, occT ), occT, tbt::ToleranceFor( bounds ).tolT ).Bad(), 0u );
+	EXPECT_EQ( tbt::CompareLayout( b8, rays, ref, tbt::TraceOccluded( b8.bvh, rays, occT ), occT, tbt::ToleranceFor( bounds ).tolT ).Bad(), 0u );
 }
 
 TEST( Wide, SaveAndLoad )
@@ -801,7 +759,7 @@ TEST( Wide, MBVHCustomGeometryGivesTheHitsOfTheBVH )
 	ASSERT_TRUE( m4.ConvertFrom( bvh ) && m8.ConvertFrom( bvh ) );
 	std::string why;
 	ASSERT_TRUE( m4.Validate( &why ) && m8.Validate( &why ) ) << why;
-	const Diff d4 = Compare( m4, rays, ref, refOcc, occT, 0 ), d8 = Compare( m8, rays, ref, refOcc, occT, 0 );
+	const tbt::LayoutDiff d4 = tbt::CompareLayout( m4, rays, ref, refOcc, occT, 0 ), d8 = tbt::CompareLayout( m8, rays, ref, refOcc, occT, 0 );
 	EXPECT_EQ( d4.Bad() + d4.primDiff, 0u ) << "MBVH<4>: " << d4.Summary();
 	EXPECT_EQ( d8.Bad() + d8.primDiff, 0u ) << "MBVH<8>: " << d8.Summary();
 }
