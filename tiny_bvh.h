@@ -45,7 +45,7 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [convert.gpu]   converters into the GPU layouts (conservative quantisation); BVH8_CWBVH Save / Load
     [trav.common]   ray/box slab test (robust for zero and NaN slab products), watertight triangle test
     [trav.bvh]      BVH::Intersect / IsOccluded: one templated loop for closest and any hit (also
-                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH); with SSE, BVH and BVH_SoA step two levels at a time
+                    BVH_Verbose, BVH_SoA, BVH_Double and MBVH); with SSE, BVH steps two levels at a time
     [trav.packet]   BVH::Intersect256Rays
     [trav.double]   BVH_Double::Intersect / IsOccluded (RayEx)
     [trav.wide]     MBVH, BVH4_CPU and BVH8_CPU traversal; the 4-triangle leaf blocks' SIMD test
@@ -963,9 +963,10 @@ struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
 
 /// BVH_SoA: the binary BVH with both child boxes of an interior node stored in that node, per axis
 /// as [left min, left max, right min, right max] (structure of arrays), so one 64-byte line gives
-/// the ray everything it needs for a step and the SSE slab test reads its operands without the
-/// transposes BVH needs (the node of Aila and Laine 2009, "Understanding the Efficiency of Ray
-/// Traversal on GPUs", which stores the child boxes in the parent; original tinybvh's BVH_SoA).
+/// the ray everything it needs for a step (one level per step, one node read) and the SSE slab
+/// test reads its operands without the transposes BVH needs (the node of Aila and Laine 2009,
+/// "Understanding the Efficiency of Ray Traversal on GPUs", which stores the child boxes in the
+/// parent; original tinybvh's BVH_SoA).
 /// Leaves are not nodes: a child reference carries the leaf, so a leaf costs no node fetch. A
 /// triangle leaf is a run of 4-triangle blocks (detail::WideLeafBlock, as in BVH4_CPU / BVH8_CPU),
 /// tested 4 or 8 triangles at once with the BVH's watertight test in SIMD: same boxes, same order,
@@ -975,8 +976,9 @@ struct TINYBVH_ALIGNED( 32 ) WideLeafBlock
 /// about as cheap as one node step, ConvertFrom makes subtrees of up to 16 triangles one leaf where
 /// that lowers the cost (an SAH with the wide layouts' leaf costs, see kSoACollapse): bvhNode has
 /// fewer nodes than bvh. Custom geometry: bvh's tree as it is, leaves over primitive references,
-/// and the BVH's callbacks (the very hits and steps of bvh.Intersect). Without SSE (TINYBVH_NO_SIMD or a non-x86 target) the same
-/// layout is traced with the scalar slab test and the block test on plain arrays.
+/// and the BVH's callbacks (the very hits of bvh.Intersect). Without SSE (TINYBVH_NO_SIMD or a
+/// non-x86 target) the same layout is traced with the scalar slab test and the block test on plain
+/// arrays.
 class BVH_SoA : public BVHBase, public detail::ConvertedBuilds<BVH_SoA>
 {
 public:
@@ -1002,7 +1004,7 @@ public:
 	/// of memory; the layout is then empty and every ray misses.
 	bool ConvertFrom( const BVH& source );
 	/// Closest hit, the answer of bvh.Intersect (t, u, v in float: see above); returns the
-	/// traversal steps (fewer than bvh.Intersect's over the collapsed tree).
+	/// traversal steps (one per node or leaf visited).
 	int32_t Intersect( Ray& ray ) const;
 	bool IsOccluded( const Ray& ray ) const;
 	/// After the vertices moved (same triangles, same order): bvh.Refit() and convert again. False
@@ -5623,7 +5625,7 @@ TINYBVH_INLINE float BoxEntryT( const bvhvec3& bmin, const bvhvec3& bmax, const 
 }
 
 // The best hit so far as the pair tests take it: [0, -tmax, 0, -tmax], where their running max
-// starts. The pair trees (BVH, BVH_SoA) declare it as their Limit, and TraverseTree remakes it only
+// starts. The BVH's tree declares it as its Limit, and TraverseTree remakes it only
 // when a hit lowers tmax, not per node (A/B, the bench's primary rays: BVH::Intersect 2% faster).
 struct PairLimit
 {
@@ -5782,7 +5784,7 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 //   Children( ref, q, tmax, c1, d1, c2, d2 )  both children with their entry distances (Miss<R>())
 //   Width                       in a wide tree: children per node (> 2); its Children( ref, q,
 //                               tmax, push ) calls push( child, entry distance ) for each child entered
-//   TwoLevel                    true in a tree that steps two levels (BVH, BVH_SoA with SSE; see
+//   TwoLevel                    true in a tree that steps two levels (BVH with SSE; see
 //                               EnterSlots): instead of Children, Enter<SORTED>( ref, q, limit, push )
 //                               sets ref to the nearest node entered two levels down, pushes the
 //                               others and is false if none; Limit: what it takes for tmax; Width 4
@@ -5917,7 +5919,7 @@ template <class Node, class R, class Query, class Links = PairLinks> struct Bina
 typedef BinaryTree<BVH_Verbose::BVHNode, float, RayQuery, VerboseLinks> VerboseTree;
 
 #if TINYBVH_SSE
-// Two levels per step (BVH and BVH_SoA, with SSE). From an interior node the loop tests the boxes one
+// Two levels per step (BVH, with SSE). From an interior node the loop tests the boxes one
 // level further down: each child's two children, or the child itself where it is a leaf. Up to four
 // boxes, in two pair tests; the children's own boxes are not tested (a box lies inside its parent's,
 // so that test would cull nothing more). Half the steps, and half the decisions of where to go next.
@@ -7314,6 +7316,7 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 template class detail::WideCPU<4>;
 template class detail::WideCPU<8>;
 
+#define SOA_ONE
 // ==== [trav.soa] ===================================================================================
 // BVH_SoA: conversion (here, beside the traversal it serves) and the Tree accessor of TraverseTree.
 
@@ -7525,30 +7528,25 @@ template <uint32_t OCT, bool BLOCKS> struct SoATreeT  // for rays of octant OCT 
 		return r.count > 0;
 	}
 	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
-#if TINYBVH_SSE
-	typedef PairLimit Limit;
-	static constexpr bool TwoLevel = true;  // as the BVH: see EnterSlots
-	static constexpr uint32_t Width = 4;
-	template <bool SORTED, class Push> TINYBVH_INLINE bool Enter( Ref& node, const RayQuery& q, const Limit& limit, Push&& push ) const
-	{
-		const BVH_SoA::BVHNode& n = nodes[node.index];
-		const bool aInner = n.count[0] == 0, bInner = n.count[1] == 0;
-		const BVH_SoA::BVHNode &a = nodes[Choose( aInner, n.child[0], node.index )], &b = nodes[Choose( bInner, n.child[1], node.index )];  // the pairs read
-		const Ref slot[4] = { { a.child[0], a.count[0] }, { a.child[1], a.count[1] }, { b.child[0], b.count[0] }, { b.child[1], b.count[1] } };
-		__m128 lo[3], hi[3];
-		NearFarAxes<OCT>( a.xxxx, a.yyyy, a.zzzz, q, lo ), NearFarAxes<OCT>( b.xxxx, b.yyyy, b.zzzz, q, hi );
-		return EnterMask<SORTED>( lo, hi, aInner, bInner, slot, q, limit, node, push );
-	}
-#else
+	// One level per step: both child boxes are in the node, one pair test. (Two levels per step, as
+	// the BVH takes them, three nodes read per step: 4-13% slower over the collapsed tree,
+	// tinybvh_bench_ab on bunny and samurai_monastry, primary, shadow and diffuse rays.)
 	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
 	{
 		const BVH_SoA::BVHNode& n = nodes[r.index];
 		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
+#if TINYBVH_SSE
+		__m128 axes[3], hit;
+		NearFarAxes<OCT>( n.xxxx, n.yyyy, n.zzzz, q, axes );
+		const __m128 m = PairEntries( axes, q, PairLimit( tmax ), hit );
+		const uint32_t mask = (uint32_t)_mm_movemask_ps( hit );
+		d1 = ( mask & 1 ) ? _mm_cvtss_f32( m ) : kMiss, d2 = ( mask & 4 ) ? _mm_cvtss_f32( _mm_movehl_ps( m, m ) ) : kMiss;
+#else
 		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
 		const float b2[8] = { n.xxxx[2], n.yyyy[2], n.zzzz[2], 0, n.xxxx[3], n.yyyy[3], n.zzzz[3], 0 };
 		d1 = BoxEntryT( b1, q, tmax ), d2 = BoxEntryT( b2, q, tmax );
-	}
 #endif
+	}
 };
 
 // Triangles: TraverseTree with the leaf blocks' test (LeafHit), closest or any hit.

@@ -4,7 +4,7 @@
 // leaves are 4-triangle blocks tested in SIMD, t computed in float, and small subtrees become one
 // leaf; another prim only at the same t) and the same occlusion answers; plus the odd inputs
 // (empty, one triangle, NaN / zero / axis-parallel rays), custom geometry (the BVH's own tests: the
-// very same hits and step counts), Refit, Optimize, Save / Load and an allocator that fails.
+// very same hits), Refit, Optimize, Save / Load and an allocator that fails.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -275,14 +275,9 @@ TEST( SoACustom, SpheresGiveTheHitsOfThePlainBVH )
 		rays.push_back( tbt::MakeORay( -1, a * 3, b * 3, 1, 0.3f * ( a - 0.5f ), 0.2f * ( b - 0.5f ) ) );
 	}
 	EXPECT_TRUE( SameAsBVH( bvh, soa, rays, 5.0 ) );
-	// custom geometry runs the BVH's own loop: the very same hits and traversal steps
+	// custom geometry: bvh's tree and callbacks, the very same hits
 	std::string why;
 	EXPECT_TRUE( tbt::IdenticalHits( tbt::TraceClosest( bvh, rays ), tbt::TraceClosest( soa, rays ), &why ) ) << why;
-	for (size_t i = 0; i < rays.size(); i += 7)
-	{
-		Ray a = tbt::ToRay( rays[i] ), b = a;
-		EXPECT_EQ( bvh.Intersect( a ), soa.Intersect( b ) ) << "ray " << i;
-	}
 	size_t hits = 0;
 	for (const tbt::LibHit& h : tbt::TraceClosest( soa, rays )) hits += h.hit;
 	EXPECT_GT( hits, 100u );
