@@ -7316,7 +7316,6 @@ template <int W> bool detail::WideCPU<W>::IsOccluded( const Ray& ray ) const
 template class detail::WideCPU<4>;
 template class detail::WideCPU<8>;
 
-#define SOA_ONE
 // ==== [trav.soa] ===================================================================================
 // BVH_SoA: conversion (here, beside the traversal it serves) and the Tree accessor of TraverseTree.
 
