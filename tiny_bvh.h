@@ -7400,11 +7400,13 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 	{
 		// Per node: the cost of its subtree and its primitives (up to kSoACollapse + 1), computed
 		// in reverse depth-first order (children before parents).
-		uint32_t* order = (uint32_t*)Allocate( (size_t)slots * ( 2 * sizeof( uint32_t ) + sizeof( float ) + 1 ) );
-		if (!order) { usedNodes = 0, idxCount = 0; return false; }  // reported; every ray misses
+		// One allocation: asLeaf (kept until the nodes are made), then order, prims and cost.
+		const size_t flagBytes = ( (size_t)slots + 3 ) & ~(size_t)3;
+		asLeaf = (uint8_t*)Allocate( flagBytes + (size_t)slots * ( 2 * sizeof( uint32_t ) + sizeof( float ) ) );
+		if (!asLeaf) { usedNodes = 0, idxCount = 0; return false; }  // reported; every ray misses
+		uint32_t* order = (uint32_t*)( asLeaf + flagBytes );
 		uint32_t* prims = order + slots;
 		float* cost = (float*)( prims + slots );
-		asLeaf = (uint8_t*)( cost + slots );
 		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
 		stack[sp++] = 0;
 		while (sp > 0 && count < slots)
@@ -7412,10 +7414,10 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 			const uint32_t i = stack[--sp];
 			order[count++] = i;
 			if (src[i].isLeaf()) continue;
-			if (src[i].leftFirst + 1 >= slots || sp + 2 > TINYBVH_MAX_DEPTH + 2) { Free( order ); return malformed(); }
+			if (src[i].leftFirst + 1 >= slots || sp + 2 > TINYBVH_MAX_DEPTH + 2) { Free( asLeaf ); return malformed(); }
 			stack[sp++] = src[i].leftFirst, stack[sp++] = src[i].leftFirst + 1;
 		}
-		if (sp > 0) { Free( order ); return malformed(); }  // more nodes reached than there are: a cycle
+		if (sp > 0) { Free( asLeaf ); return malformed(); }  // more nodes reached than there are: a cycle
 		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
 		size_t blocks = 0;  // an upper bound: every leaf of the source in blocks of its own (and a
 		                    // block needs a reference: at most idxCount, whatever a malformed leaf says)
@@ -7434,15 +7436,13 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 			const uint32_t l = n.leftFirst, r = l + 1;
 			prims[i] = std::min( prims[l] + prims[r], kSoACollapse + 1 );
 			const float asNode = kSoANodeCost * area + cost[l] + cost[r];
-			const float leafCost = prims[i] <= kSoACollapse ? area * (float)detail::WideCollapseCost::Leaf( prims[i] ) : asNode;
+			const float leafCost = prims[i] <= kSoACollapse ? area * (float)detail::WideCollapseCost::Leaf( prims[i] ) : std::numeric_limits<float>::infinity();
 			asLeaf[i] = leafCost < asNode, cost[i] = std::min( leafCost, asNode );
 		}
 		blocks = std::min( blocks, (size_t)bvh.idxCount );
 		block = (detail::WideLeafBlock*)Allocate( std::max( blocks, (size_t)1 ) * sizeof( detail::WideLeafBlock ) );
-		if (!block) { Free( order ), Free( block ), block = nullptr; usedNodes = 0, idxCount = 0; return false; }
+		if (!block) { Free( asLeaf ); usedNodes = 0, idxCount = 0; return false; }
 		allocatedBlocks = (uint32_t)blocks;
-		memmove( order, asLeaf, slots );  // keep only asLeaf, at the start of the allocation
-		asLeaf = (uint8_t*)order;
 	}
 	// The leaf at source node i (a leaf, or for triangles a subtree that becomes one): its first
 	// block, or primitive reference (custom geometry), and its primitives. False: malformed.
