@@ -5781,7 +5781,9 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 //   Root( q, tmax, ref )        false if the ray misses the root box
 //   Leaf( ref, first, count )   true for a leaf over the primitive references first .. first + count
 //   Prim( i )                   the primitive of reference i
-//   Children( ref, q, tmax, c1, d1, c2, d2 )  both children with their entry distances (Miss<R>())
+//   Children( ref, q, tmax, c1, d1, c2, d2 )  both children; returns which the ray enters
+//                               (kEnter1: c1, kEnter2: c2), with their entry distances in d1, d2 (a
+//                               child not entered may leave any value there)
 //   Width                       in a wide tree: children per node (> 2); its Children( ref, q,
 //                               tmax, push ) calls push( child, entry distance ) for each child entered
 //   TwoLevel                    true in a tree that steps two levels (BVH with SSE; see
@@ -5792,6 +5794,11 @@ template <class R> TINYBVH_INLINE bool IntersectTriangleT( const R* p0, const R*
 // test( i, tmax ), for reference i (for BVH_SoA's triangles: a leaf's first block), returns true on
 // a hit closer than tmax, which it lowers. Ordered: the nearer child first, the others pushed (wide:
 // sorted, farthest deepest).
+
+// What a binary Tree's Children returns: the bits of the children the ray enters. Bits 0 and 2 are
+// the entry lanes of PairEntries' mask, which BVH_SoA's tree then returns as it is (converted to
+// bits 0 and 1 it traced 2-7% slower).
+constexpr uint32_t kEnter1 = 1, kEnter2 = 4;
 
 template <class Entry, class Ref, class R> TINYBVH_INLINE bool Pop( const Entry* stack, uint32_t& sp, Ref& node, const R tmax )
 {
@@ -5866,17 +5873,19 @@ TINYBVH_INLINE int32_t TraverseTree( const Tree& treeRef, const Query& q, R& tma
 		}
 		else
 		{
-			Ref c1, c2;  // descend
+			// Descend. Branches on which children the ray enters, not on their distances: a step
+			// into one child then compares nothing, and of two the nearer is picked with selects.
+			// A/B against the branches on compares of d1, d2 (BVH_SoA; bunny, samurai_monastry,
+			// the 2.95M voxel scene; primary, shadow, diffuse rays): 2-11% faster.
+			Ref c1, c2;
 			R d1, d2;
-			tree.Children( node, q, tmax, c1, d1, c2, d2 );
-			if (d2 < d1) std::swap( d1, d2 ), std::swap( c1, c2 );
-			if (d1 == Miss<R>())  // pop
-			{
-				if (!Pop( stack, sp, node, tmax )) break;
-				continue;
-			}
-			node = c1;
-			if (d2 != Miss<R>()) stack[sp++] = { c2, d2 };
+			const uint32_t entered = tree.Children( node, q, tmax, c1, d1, c2, d2 );
+			if (entered == 0) { if (!Pop( stack, sp, node, tmax )) break; continue; }
+			if (entered == kEnter1) { node = c1; continue; }  // (branches: the next node's fetch
+			if (entered == kEnter2) { node = c2; continue; }  // starts before the box test completes)
+			const bool swap = d2 < d1;
+			node = swap ? c2 : c1;
+			stack[sp++] = { swap ? c1 : c2, swap ? d1 : d2 };
 		}
 	}
 	return steps;
@@ -5910,10 +5919,11 @@ template <class Node, class R, class Query, class Links = PairLinks> struct Bina
 		return count > 0;
 	}
 	TINYBVH_INLINE uint32_t Prim( uint32_t i ) const { return primIdx[i]; }
-	TINYBVH_INLINE void Children( Ref r, const Query& q, R tmax, Ref& c1, R& d1, Ref& c2, R& d2 ) const
+	TINYBVH_INLINE uint32_t Children( Ref r, const Query& q, R tmax, Ref& c1, R& d1, Ref& c2, R& d2 ) const
 	{
 		Links::Children( nodes[r], c1, c2 );
 		d1 = BoxEntryT( &nodes[c1].aabbMin.x, q, tmax ), d2 = BoxEntryT( &nodes[c2].aabbMin.x, q, tmax );
+		return ( d1 != Miss<R>() ? kEnter1 : 0 ) | ( d2 != Miss<R>() ? kEnter2 : 0 );
 	}
 };
 typedef BinaryTree<BVH_Verbose::BVHNode, float, RayQuery, VerboseLinks> VerboseTree;
@@ -7530,7 +7540,7 @@ template <uint32_t OCT, bool BLOCKS> struct SoATreeT  // for rays of octant OCT 
 	// One level per step: both child boxes are in the node, one pair test. (Two levels per step, as
 	// the BVH takes them, three nodes read per step: 4-13% slower over the collapsed tree,
 	// tinybvh_bench_ab on bunny and samurai_monastry, primary, shadow and diffuse rays.)
-	TINYBVH_INLINE void Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
+	TINYBVH_INLINE uint32_t Children( Ref r, const RayQuery& q, float tmax, Ref& c1, float& d1, Ref& c2, float& d2 ) const
 	{
 		const BVH_SoA::BVHNode& n = nodes[r.index];
 		c1 = { n.child[0], n.count[0] }, c2 = { n.child[1], n.count[1] };
@@ -7538,12 +7548,13 @@ template <uint32_t OCT, bool BLOCKS> struct SoATreeT  // for rays of octant OCT 
 		__m128 axes[3], hit;
 		NearFarAxes<OCT>( n.xxxx, n.yyyy, n.zzzz, q, axes );
 		const __m128 m = PairEntries( axes, q, PairLimit( tmax ), hit );
-		const uint32_t mask = (uint32_t)_mm_movemask_ps( hit );
-		d1 = ( mask & 1 ) ? _mm_cvtss_f32( m ) : kMiss, d2 = ( mask & 4 ) ? _mm_cvtss_f32( _mm_movehl_ps( m, m ) ) : kMiss;
+		d1 = _mm_cvtss_f32( m ), d2 = _mm_cvtss_f32( _mm_movehl_ps( m, m ) );
+		return (uint32_t)_mm_movemask_ps( hit ) & ( kEnter1 | kEnter2 );
 #else
 		const float b1[8] = { n.xxxx[0], n.yyyy[0], n.zzzz[0], 0, n.xxxx[1], n.yyyy[1], n.zzzz[1], 0 };
 		const float b2[8] = { n.xxxx[2], n.yyyy[2], n.zzzz[2], 0, n.xxxx[3], n.yyyy[3], n.zzzz[3], 0 };
 		d1 = BoxEntryT( b1, q, tmax ), d2 = BoxEntryT( b2, q, tmax );
+		return ( d1 != kMiss ? kEnter1 : 0 ) | ( d2 != kMiss ? kEnter2 : 0 );
 #endif
 	}
 };
