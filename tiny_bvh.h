@@ -7255,7 +7255,12 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 		if (( mask & ( mask - 1 ) ) == 0 && ( !ANY_HIT || mask ))
 		{
 			const uint32_t c1 = mask ? LowestBit( mask ) : c0;
-			const bool swap = dist[c1] < dist[c0];
+			bool swap = dist[c1] < dist[c0];
+			if (ANY_HIT)  // a leaf and a node: the leaf first, whatever their distances (its hit
+			{             // ends the query): shadow rays 2-11% faster (tinybvh_bench_ab, both layouts)
+				const bool l0 = ( n.child[c0] & T::LEAF_BIT ) != 0, l1 = ( n.child[c1] & T::LEAF_BIT ) != 0;
+				if (l0 != l1) swap = l1;
+			}
 			const uint32_t nearC = swap ? c1 : c0, farC = swap ? c0 : c1;
 			stack[sp] = { n.child[farC], dist[farC] };  // (a stale slot above the stack where there is none)
 			fetch( n.child[farC] );
@@ -7266,7 +7271,8 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 		if (mask == 0) { node = n.child[c0]; continue; }  // any hit, one child: no stack
 		mask |= 1u << c0;  // three or more
 		// Any hit ends the query, so 3+ children are pushed unsorted: shadow rays 2-10% faster on BVH8_CPU
-		// (bench_wide, bunny and samurai_monastry). (Also unsorted for two: no gain.)
+		// (bench_wide, bunny and samurai_monastry). (Also unsorted for two: no gain. Of 3+, a leaf
+		// child first, or all leaves pushed last: 0-2% either way.)
 		if (ANY_HIT)
 		{
 			do
