@@ -4414,6 +4414,38 @@ template <int M> MBVH<M>::~MBVH() { Free( mbvhNode ); }
 // Either way each wide node maps to a distinct binary node, so bvh.usedNodes slots suffice. The
 // cost model: detail::WideCollapseCost ([layout.mbvh]).
 
+namespace detail {
+// The conversions' walk of a BVH: its nodes depth first into order (room for bvh.usedNodes; read
+// backwards, children come before parents), or only the checks when order is null. False for a
+// tree no conversion may trust (see BVH::Validate): a child pair or a leaf range out of bounds,
+// deeper than TINYBVH_MAX_DEPTH, or more nodes reached than it has (a cycle). count: the nodes.
+inline bool DepthFirstOrder( const BVH& bvh, uint32_t* order, uint32_t& count )
+{
+	const BVH::BVHNode* src = bvh.bvhNode;
+	const uint32_t slots = bvh.usedNodes;
+	uint32_t stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+	count = 0;
+	if (!src || slots == 0) return false;
+	stack[sp++] = 0;
+	while (sp > 0)
+	{
+		if (count == slots) return false;
+		const uint32_t i = stack[--sp];
+		const BVH::BVHNode& n = src[i];
+		if (order) order[count] = i;
+		count++;
+		if (n.isLeaf())
+		{
+			if (n.leftFirst > bvh.idxCount || n.triCount > bvh.idxCount - n.leftFirst) return false;
+			continue;
+		}
+		if (n.leftFirst >= slots - 1 || sp + 2 > TINYBVH_MAX_DEPTH + 2) return false;
+		stack[sp++] = n.leftFirst, stack[sp++] = n.leftFirst + 1;
+	}
+	return true;
+}
+} // namespace detail
+
 template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrims )
 {
 	lastError[0] = 0;
@@ -4437,6 +4469,13 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 		return true;
 	}
 	const BVH::BVHNode* src = bvh.bvhNode;
+	uint32_t walked = 0;
+	auto malformed = [&]() {
+		Fail( "MBVH::ConvertFrom: the source BVH is malformed (see BVH::Validate)" );
+		usedNodes = 0, triCount = idxCount = 0;  // every ray misses
+		return false;
+	};
+	if (leafPrims == 0 && !detail::DepthFirstOrder( bvh, nullptr, walked )) return malformed();
 	// With leafPrims: per binary node, the range of primIdx its subtree covers, when contiguous, and
 	// the tables of the SAH-optimal collapse: cost[n * M + k - 1] = cost(n, k); split[n * M + k - 1]:
 	// the slots of the left child in cost(n, k), 0 where cost(n, k - 1) is as low (k > 1), and for
@@ -4454,23 +4493,16 @@ template <int M> bool MBVH<M>::ConvertFrom( const BVH& source, uint32_t leafPrim
 		range = (Range*)( cost + slots * M );
 		uint32_t* order = (uint32_t*)( range + slots );
 		split = (uint8_t*)( order + slots ), nodeSplit = split + slots * M;
-		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
-		stack[sp++] = 0;
-		while (sp > 0)  // depth-first order; walked backwards, children come before parents
-		{
-			const uint32_t i = stack[--sp];
-			order[count++] = i;
-			if (!src[i].isLeaf() && sp + 2 <= TINYBVH_MAX_DEPTH + 2) stack[sp++] = src[i].leftFirst, stack[sp++] = src[i].leftFirst + 1;
-		}
+		if (!detail::DepthFirstOrder( bvh, order, walked )) { Free( cost ); return malformed(); }
 		const uint32_t broken = 0xffffffffu;  // count of a subtree whose references are not contiguous
 		typedef detail::WideCollapseCost Cost;
 		// Costs in float (half the table of double), relative to the root's area so that they stay
 		// finite for huge coordinates. (That did not change the collapse's time measurably:
 		// samurai_monastry 6.5-7 ms against 3.5 for the greedy collapse.)
 		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
-		while (count-- > 0)
+		while (walked-- > 0)
 		{
-			const uint32_t i = order[count];
+			const uint32_t i = order[walked];
 			const BVH::BVHNode& n = src[i];
 			Range& r = range[i];
 			float* c = cost + i * (size_t)M;
@@ -7423,17 +7455,8 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 		uint32_t* order = (uint32_t*)( asLeaf + flagBytes );
 		uint32_t* prims = order + slots;
 		float* cost = (float*)( prims + slots );
-		uint32_t count = 0, stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
-		stack[sp++] = 0;
-		while (sp > 0 && count < slots)
-		{
-			const uint32_t i = stack[--sp];
-			order[count++] = i;
-			if (src[i].isLeaf()) continue;
-			if (src[i].leftFirst + 1 >= slots || sp + 2 > TINYBVH_MAX_DEPTH + 2) { Free( asLeaf ); return malformed(); }
-			stack[sp++] = src[i].leftFirst, stack[sp++] = src[i].leftFirst + 1;
-		}
-		if (sp > 0) { Free( asLeaf ); return malformed(); }  // more nodes reached than there are: a cycle
+		uint32_t count = 0;
+		if (!detail::DepthFirstOrder( bvh, order, count )) { Free( asLeaf ); return malformed(); }
 		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
 		size_t blocks = 0;  // an upper bound: every leaf of the source in blocks of its own (and a
 		                    // block needs a reference: at most idxCount, whatever a malformed leaf says)

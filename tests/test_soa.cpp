@@ -328,29 +328,8 @@ TEST( SoAOddInput, MalformedSourceIsRefused )
 	const std::vector<float> flat = cube.Flat4();
 	BVH good;
 	good.Build( (const bvhvec4*)flat.data(), cube.TriCount() );
-	ASSERT_FALSE( good.bvhNode[0].isLeaf() );
-	uint32_t inner = 0;  // an interior node below the root
-	for (uint32_t i = 2; i < good.usedNodes && !inner; i++) if (!good.bvhNode[i].isLeaf()) inner = i;
-	uint32_t leaf = 2;
-	while (!good.bvhNode[leaf].isLeaf()) leaf++;
-	for (int kind = 0; kind < 4; kind++)
-	{
-		BVH bad = good;
-		if (kind == 0) bad.bvhNode[inner].leftFirst = good.bvhNode[0].leftFirst;  // a cycle: back to the root's children
-		if (kind == 1) bad.bvhNode[inner].leftFirst = good.usedNodes + 10;      // children out of range
-		if (kind == 2) bad.bvhNode[leaf].leftFirst = good.idxCount;             // a leaf past primIdx
-		if (kind == 3) bad.bvhNode[leaf].triCount = 0xfffffff0u;                // a leaf of absurd size
-		BVH_SoA soa;
-		EXPECT_FALSE( soa.ConvertFrom( bad ) ) << kind;
-		EXPECT_NE( std::string( soa.LastError() ).find( "malformed" ), std::string::npos ) << kind << ": " << soa.LastError();
-		Ray r( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) );
-		EXPECT_EQ( soa.Intersect( r ), 0 ) << kind;
-		EXPECT_EQ( r.hit.t, 1e30f ) << kind;
-		EXPECT_FALSE( soa.IsOccluded( Ray( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) ) ) ) << kind;
-		ASSERT_TRUE( soa.ConvertFrom( good ) ) << kind << ": " << soa.LastError();
-		soa.Intersect( r );
-		EXPECT_FLOAT_EQ( r.hit.t, 2.0f ) << kind;
-	}
+	BVH_SoA soa;
+	tbt::ExpectMalformedSourcesRefused( good, Ray( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) ), soa, [&]( const BVH& b ) { return soa.ConvertFrom( b ); } );
 }
 
 // An allocator that fails after a number of allocations.
