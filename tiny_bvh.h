@@ -4418,12 +4418,15 @@ namespace detail {
 // The conversions' walk of a BVH: its nodes depth first into order (room for bvh.usedNodes; read
 // backwards, children come before parents), or only the checks when order is null. False for a
 // tree no conversion may trust (see BVH::Validate): a child pair or a leaf range out of bounds,
-// deeper than TINYBVH_MAX_DEPTH, or more nodes reached than it has (a cycle). count: the nodes.
+// deeper than TINYBVH_MAX_DEPTH, more nodes reached than it has (a cycle), or leaves over more
+// references than idxCount (overlapping ranges: a conversion sizes its copies by idxCount). count:
+// the nodes.
 inline bool DepthFirstOrder( const BVH& bvh, uint32_t* order, uint32_t& count )
 {
 	const BVH::BVHNode* src = bvh.bvhNode;
 	const uint32_t slots = bvh.usedNodes;
 	uint32_t stack[TINYBVH_MAX_DEPTH + 2], sp = 0;
+	uint64_t refs = 0;
 	count = 0;
 	if (!src || slots == 0) return false;
 	stack[sp++] = 0;
@@ -4436,7 +4439,7 @@ inline bool DepthFirstOrder( const BVH& bvh, uint32_t* order, uint32_t& count )
 		count++;
 		if (n.isLeaf())
 		{
-			if (n.leftFirst > bvh.idxCount || n.triCount > bvh.idxCount - n.leftFirst) return false;
+			if (n.leftFirst > bvh.idxCount || n.triCount > bvh.idxCount - n.leftFirst || ( refs += n.triCount ) > bvh.idxCount) return false;
 			continue;
 		}
 		if (n.leftFirst >= slots - 1 || sp + 2 > TINYBVH_MAX_DEPTH + 2) return false;
@@ -4996,6 +4999,8 @@ template <class Leaf> const char* PackGPUNode2( const BVH& bvh, GPUNode2* nodes,
 	nodes[0] = empty;
 	used = 1;
 	if (bvh.idxCount == 0) return nullptr;
+	uint32_t reached;
+	if (!DepthFirstOrder( bvh, nullptr, reached )) return "GPU layouts: the source tree is malformed (see BVH::Validate)";
 	// child c of node into side 0 (left) / 1 (right) of dst; an interior child gets its slot later
 	auto place = [&]( GPUNode2& dst, const int side, const BVH::BVHNode& c ) {
 		float* box = side ? &dst.rminx : &dst.lminx;

@@ -1,5 +1,6 @@
 // test_common.cpp - see test_common.h.
 #include "test_common.h"
+#include "shapes.h"
 
 #include <algorithm>
 #include <cmath>
@@ -496,6 +497,18 @@ int ThreadCount()
 	int n = 0;
 	for (std::filesystem::directory_iterator it( "/proc/self/task", ec ), end; !ec && it != end; it.increment( ec )) n++;
 	return ec ? -1 : n;
+}
+
+const tinybvh::BVH& MalformedTestSource( tinybvh::Ray& ray )
+{
+	static const std::vector<float> verts = GridCube( 8 ).Flat4();
+	static const tinybvh::BVH good = [] {
+		tinybvh::BVH b;
+		b.Build( (const tinybvh::bvhvec4*)verts.data(), (uint32_t)( verts.size() / 12 ) );
+		return b;
+	}();
+	ray = tinybvh::Ray( tinybvh::bvhvec3( 0.5f, 0.5f, -2 ), tinybvh::bvhvec3( 0, 0, 1 ) );
+	return good;
 }
 
 // ---- a layout against the plain BVH ----------------------------------------------------------------

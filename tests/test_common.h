@@ -190,13 +190,18 @@ template <class TLAS, class F> void CountLeafSharing( const TLAS& tlas, uint64_t
 /// Threads of this process (entries in /proc/self/task); -1 where that cannot be read.
 int ThreadCount();
 
-/// good (a tree with interior nodes below the root, hit by ray) made malformed four ways: a cycle,
-/// children out of range, a leaf past primIdx, a leaf of absurd size. convert( bad ) must return
-/// false with "malformed" in layout.LastError(), every ray must then miss, and convert( good ) must
-/// work again (ray: good's hit).
-template <class Layout, class Convert>
-void ExpectMalformedSourcesRefused( const tinybvh::BVH& good, const tinybvh::Ray& ray, Layout& layout, Convert&& convert )
+/// The good tree that ExpectMalformedSourcesRefused spoils: the BVH of GridCube( 8 ) (shapes.h),
+/// with its vertices kept alive, and a ray that hits it.
+const tinybvh::BVH& MalformedTestSource( tinybvh::Ray& ray );
+
+/// MalformedTestSource made malformed five ways: a cycle, children out of range, a leaf past
+/// primIdx, a leaf of absurd size, a leaf over every reference (overlapping the others).
+/// convert( bad ) must return false with "malformed" in layout.LastError(), every ray must then
+/// miss, and convert( good ) must work again, with good's hit.
+template <class Layout, class Convert> void ExpectMalformedSourcesRefused( Layout& layout, Convert&& convert )
 {
+	tinybvh::Ray ray;
+	const tinybvh::BVH& good = MalformedTestSource( ray );
 	tinybvh::Ray expect = ray;
 	good.Intersect( expect );
 	ASSERT_LT( expect.hit.t, 1e30f );
@@ -205,13 +210,14 @@ void ExpectMalformedSourcesRefused( const tinybvh::BVH& good, const tinybvh::Ray
 	for (uint32_t i = 2; i < good.usedNodes && !inner; i++) if (!good.bvhNode[i].isLeaf()) inner = i;
 	ASSERT_NE( inner, 0u );
 	while (!good.bvhNode[leaf].isLeaf()) leaf++;
-	for (int kind = 0; kind < 4; kind++)
+	for (int kind = 0; kind < 5; kind++)
 	{
 		tinybvh::BVH bad = good;
 		if (kind == 0) bad.bvhNode[inner].leftFirst = good.bvhNode[0].leftFirst;  // back to the root's children
 		if (kind == 1) bad.bvhNode[inner].leftFirst = good.usedNodes + 10;
 		if (kind == 2) bad.bvhNode[leaf].leftFirst = good.idxCount;
 		if (kind == 3) bad.bvhNode[leaf].triCount = 0xfffffff0u;
+		if (kind == 4) bad.bvhNode[leaf].leftFirst = 0, bad.bvhNode[leaf].triCount = good.idxCount;
 		EXPECT_FALSE( convert( bad ) ) << kind;
 		EXPECT_NE( std::string( layout.LastError() ).find( "malformed" ), std::string::npos ) << kind << ": " << layout.LastError();
 		tinybvh::Ray r = ray;

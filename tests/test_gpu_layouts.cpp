@@ -352,6 +352,27 @@ TEST( GPULayouts, CustomGeometryIsRefused )
 }
 #endif
 
+// A malformed source tree (a cycle, children or leaves out of range, overlapping leaves) is
+// refused, rays then miss, and a good tree converts again.
+TEST( GPULayouts, MalformedSourceIsRefused )
+{
+	tinybvh::BVH_GPU g2;
+	tinybvh::BVH4_GPU g4;
+	tinybvh::BVH8_CWBVH g8;
+	{
+		SCOPED_TRACE( "BVH_GPU" );
+		tbt::ExpectMalformedSourcesRefused( g2, [&]( const tinybvh::BVH& b ) { return g2.ConvertFrom( b ); } );
+	}
+	{
+		SCOPED_TRACE( "BVH4_GPU" );
+		tbt::ExpectMalformedSourcesRefused( g4, [&]( const tinybvh::BVH& b ) { return g4.ConvertFrom( b ); } );
+	}
+	{
+		SCOPED_TRACE( "BVH8_CWBVH" );
+		tbt::ExpectMalformedSourcesRefused( g8, [&]( const tinybvh::BVH& b ) { return g8.ConvertFrom( b ); } );
+	}
+}
+
 TEST( GPULayouts, IndexedInputAndBuildForwards )
 {
 	const tbt::Shape s = tbt::Icosphere( 3 );

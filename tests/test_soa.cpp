@@ -324,12 +324,8 @@ TEST( SoAMaintenance, RefitOptimizeSaveLoad )
 // layout then misses every ray, and a good source converts again.
 TEST( SoAOddInput, MalformedSourceIsRefused )
 {
-	const tbt::Shape cube = tbt::GridCube( 8 );
-	const std::vector<float> flat = cube.Flat4();
-	BVH good;
-	good.Build( (const bvhvec4*)flat.data(), cube.TriCount() );
 	BVH_SoA soa;
-	tbt::ExpectMalformedSourcesRefused( good, Ray( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) ), soa, [&]( const BVH& b ) { return soa.ConvertFrom( b ); } );
+	tbt::ExpectMalformedSourcesRefused( soa, [&]( const BVH& b ) { return soa.ConvertFrom( b ); } );
 }
 
 // An allocator that fails after a number of allocations.

@@ -730,30 +730,25 @@ TEST( Wide, CustomGeometryIsRefusedWithAMessage )
 // and by the layouts made from them, and rays then miss; a good tree converts again.
 TEST( Wide, MalformedSourceIsRefused )
 {
-	const tbt::Shape cube = tbt::GridCube( 8 );
-	const std::vector<float> flat = cube.Flat4();
-	tinybvh::BVH good;
-	good.Build( (const bvhvec4*)flat.data(), cube.TriCount() );
-	const tinybvh::Ray ray( bvhvec3( 0.5f, 0.5f, -2 ), bvhvec3( 0, 0, 1 ) );
 	tinybvh::MBVH<4> m4;
 	tinybvh::MBVH<8> m8;
 	tinybvh::BVH4_CPU b4;
 	tinybvh::BVH8_CPU b8;
 	{
 		SCOPED_TRACE( "MBVH<4>, greedy" );
-		tbt::ExpectMalformedSourcesRefused( good, ray, m4, [&]( const tinybvh::BVH& b ) { return m4.ConvertFrom( b ); } );
+		tbt::ExpectMalformedSourcesRefused( m4, [&]( const tinybvh::BVH& b ) { return m4.ConvertFrom( b ); } );
 	}
 	{
 		SCOPED_TRACE( "MBVH<8>, SAH-optimal" );
-		tbt::ExpectMalformedSourcesRefused( good, ray, m8, [&]( const tinybvh::BVH& b ) { return m8.ConvertFrom( b, 8 ); } );
+		tbt::ExpectMalformedSourcesRefused( m8, [&]( const tinybvh::BVH& b ) { return m8.ConvertFrom( b, 8 ); } );
 	}
 	{
 		SCOPED_TRACE( "BVH4_CPU" );
-		tbt::ExpectMalformedSourcesRefused( good, ray, b4, [&]( const tinybvh::BVH& b ) { return b4.ConvertFrom( b ); } );
+		tbt::ExpectMalformedSourcesRefused( b4, [&]( const tinybvh::BVH& b ) { return b4.ConvertFrom( b ); } );
 	}
 	{
 		SCOPED_TRACE( "BVH8_CPU" );
-		tbt::ExpectMalformedSourcesRefused( good, ray, b8, [&]( const tinybvh::BVH& b ) { return b8.ConvertFrom( b ); } );
+		tbt::ExpectMalformedSourcesRefused( b8, [&]( const tinybvh::BVH& b ) { return b8.ConvertFrom( b ); } );
 	}
 }
 
