@@ -7448,8 +7448,15 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 		usedNodes = usedBlocks = 0, idxCount = 0;
 		return false;
 	};
+	// Either way the tree is checked (DepthFirstOrder) before any node is made: below, every child
+	// and leaf range is in bounds and the leaves cover at most idxCount references.
+	uint32_t walked = 0;
 	uint8_t* asLeaf = nullptr;  // per source node: 1 where its subtree becomes one leaf (triangles)
-	if (!bvh.customGetAABB && bvh.verts)
+	if (bvh.customGetAABB || !bvh.verts)
+	{
+		if (!detail::DepthFirstOrder( bvh, nullptr, walked )) return malformed();
+	}
+	else
 	{
 		// Per node: the cost of its subtree and its primitives (up to kSoACollapse + 1), computed
 		// in reverse depth-first order (children before parents).
@@ -7460,14 +7467,13 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 		uint32_t* order = (uint32_t*)( asLeaf + flagBytes );
 		uint32_t* prims = order + slots;
 		float* cost = (float*)( prims + slots );
-		uint32_t count = 0;
-		if (!detail::DepthFirstOrder( bvh, order, count )) { Free( asLeaf ); return malformed(); }
+		if (!detail::DepthFirstOrder( bvh, order, walked )) { Free( asLeaf ); return malformed(); }
 		const double invRoot = 1.0 / std::max( detail::HalfArea( src[0].aabbMin, src[0].aabbMax ), 1e-300 );
-		size_t blocks = 0;  // an upper bound: every leaf of the source in blocks of its own (and a
-		                    // block needs a reference: at most idxCount, whatever a malformed leaf says)
-		while (count-- > 0)
+		size_t blocks = 0;  // an upper bound: every leaf of the source in blocks of its own (at most
+		                    // one per reference, so at most idxCount)
+		while (walked-- > 0)
 		{
-			const uint32_t i = order[count];
+			const uint32_t i = order[walked];
 			const BVH::BVHNode& n = src[i];
 			const float area = (float)( detail::HalfArea( n.aabbMin, n.aabbMax ) * invRoot );
 			asLeaf[i] = n.isLeaf();
@@ -7483,7 +7489,6 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 			const float leafCost = prims[i] <= kSoACollapse ? area * (float)detail::WideCollapseCost::Leaf( prims[i] ) : std::numeric_limits<float>::infinity();
 			asLeaf[i] = leafCost < asNode, cost[i] = std::min( leafCost, asNode );
 		}
-		blocks = std::min( blocks, (size_t)bvh.idxCount );
 		block = (detail::WideLeafBlock*)Allocate( std::max( blocks, (size_t)1 ) * sizeof( detail::WideLeafBlock ) );
 		if (!block) { Free( asLeaf ); usedNodes = 0, idxCount = 0; return false; }
 		allocatedBlocks = (uint32_t)blocks;
@@ -7497,7 +7502,6 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 		count = 0;
 		if (x.isLeaf())
 		{
-			if (x.leftFirst > bvh.idxCount || x.triCount > bvh.idxCount - x.leftFirst) return false;
 			ref = x.leftFirst, count = x.triCount, refs = bvh.primIdx + x.leftFirst;
 			if (!block) return true;
 		}
@@ -7514,7 +7518,7 @@ bool BVH_SoA::ConvertFrom( const BVH& source )
 					stack[sp++] = y.leftFirst + 1, stack[sp++] = y.leftFirst;
 					continue;
 				}
-				if (y.leftFirst > bvh.idxCount || y.triCount > bvh.idxCount - y.leftFirst || y.triCount > kSoACollapse - count) return false;
+				if (y.triCount > kSoACollapse - count) return false;
 				for (uint32_t k = 0; k < y.triCount; k++) gathered[count++] = bvh.primIdx[y.leftFirst + k];
 			}
 		}
