@@ -3901,8 +3901,25 @@ struct Reinsertion
 	uint32_t root;
 	Candidate* heap;
 	uint32_t *stamp = nullptr, epoch = 0;  // optional: when each node last changed (see Treelet)
+	// The stamps a move replaced, so that undoing it also undoes them: a move that is tried and
+	// undone changes no treelet, and the next treelet pass may skip them (samurai_monastry: the
+	// passes after the first took 22-28 ms whatever they gained, as most nodes were touched by
+	// undone moves). When the log is full the stamps stay: that only costs a pass some work.
+	struct Stamped { uint32_t node, stamp; } log[512];
+	uint32_t logged = 0;
+	bool logFull = false;
 
-	void Touch( uint32_t i ) { if (stamp) stamp[i] = epoch; }
+	void Touch( uint32_t i )
+	{
+		if (!stamp || stamp[i] == epoch) return;
+		if (logged < sizeof( log ) / sizeof( log[0] )) log[logged++] = { i, stamp[i] }; else logFull = true;
+		stamp[i] = epoch;
+	}
+	void BeginMove() { logged = 0, logFull = false; }
+	void UndoStamps()
+	{
+		if (!logFull) while (logged > 0) logged--, stamp[log[logged].node] = log[logged].stamp;
+	}
 
 	static float Area( const Node& a ) { return tinybvh_half_area( a.aabbMax - a.aabbMin ); }
 	static float UnionArea( const Node& a, const Node& b )
@@ -3958,14 +3975,19 @@ struct Reinsertion
 		RefitUp( F );
 	}
 	// Best-first search (a binary heap on the induced cost) for the sibling of L with the smallest
-	// SAH increase that keeps every leaf within TINYBVH_MAX_DEPTH. kNoNode if there is none.
-	uint32_t FindBest( uint32_t L, float& bestCost )
+	// SAH increase that keeps every leaf within TINYBVH_MAX_DEPTH, if that is below 'bound' (a
+	// move is kept only if its insertions cost less than its removal gained: the caller's bound,
+	// and the cut it gives from the start, ends most searches of a failing move early; samurai_
+	// monastry: the rounds' moves -45%). kNoNode if there is none.
+	uint32_t FindBest( uint32_t L, float& bestCost, double bound )
 	{
 		const Node& l = n[L];
 		const float areaL = Area( l );
 		auto later = []( const Candidate& a, const Candidate& b ) { return a.cost > b.cost; };
 		uint32_t best = kNoNode, size = 0;
-		bestCost = std::numeric_limits<float>::infinity();
+		// (widened by a float rounding: a cost at the bound still fails the caller's exact test)
+		bestCost = bound > 0 ? (float)( bound * ( 1 + 1e-6 ) ) : 0.0f;
+		if (bestCost <= areaL) return kNoNode;  // (a NaN bound searches nothing either)
 		heap[size++] = { 0, root, 0 };
 		while (size > 0)
 		{
@@ -3987,11 +4009,12 @@ struct Reinsertion
 	double MoveSubtree( uint32_t N, double minGain )
 	{
 		if (N == root || n[N].parent == kNoNode) return 0;
+		BeginMove();
 		const uint32_t S = Sibling( N );
 		double gain = 0, ignored = 0;
 		const uint32_t freeP = Detach( N, gain );
 		float cost = 0;
-		const uint32_t x = FindBest( N, cost );
+		const uint32_t x = FindBest( N, cost, gain - minGain );
 		if (x != kNoNode)
 		{
 			Attach( N, x, freeP );
@@ -3999,12 +4022,14 @@ struct Reinsertion
 			Detach( N, ignored );
 		}
 		Attach( N, S, freeP );  // undo
+		UndoStamps();
 		return 0;
 	}
 	// One move (see above); returns the SAH area decrease it made (0 when undone or impossible).
 	double Move( uint32_t N, double minGain )
 	{
 		if (N == root || n[N].isLeaf() || n[N].parent == kNoNode || n[N].parent == N) return 0;
+		BeginMove();
 		const uint32_t S = Sibling( N );
 		uint32_t A = n[N].left, B = n[N].right;
 		if (Area( n[B] ) > Area( n[A] )) std::swap( A, B );  // the larger child first
@@ -4012,11 +4037,11 @@ struct Reinsertion
 		const uint32_t freeP = Detach( N, gain ), freeN = N;
 		n[A].parent = n[B].parent = kNoNode;
 		float costA = 0, costB = 0;
-		const uint32_t xA = FindBest( A, costA );
+		const uint32_t xA = FindBest( A, costA, gain - minGain - Area( n[B] ) );  // (B's insertion costs at least its area)
 		if (xA != kNoNode)
 		{
 			Attach( A, xA, freeP );
-			const uint32_t xB = FindBest( B, costB );
+			const uint32_t xB = FindBest( B, costB, gain - minGain - costA );
 			if (xB != kNoNode)
 			{
 				Attach( B, xB, freeN );
@@ -4035,6 +4060,7 @@ struct Reinsertion
 		n[A].parent = n[B].parent = freeN;
 		Touch( freeN );
 		Attach( freeN, S, freeP );
+		UndoStamps();
 		return 0;
 	}
 };
@@ -4217,6 +4243,8 @@ bool Maintenance::Optimize( BVH_Verbose& v, uint32_t iterations, bool extreme, O
 	// sweep-SAH start, or leaves split to single primitives first all end at 25.5 to 25.7: that is
 	// where these local moves converge on this scene (an exact optimum of every subtree of up to 12
 	// primitives would gain 0.03 more). The passes are cheap after the first because of the stamps.
+	// From the classic 8-bin binned tree (TINYBVH_TOP_BINS 8: SAH 33.45) the same rounds reach 25.66,
+	// -23.3%; the times of the bounded searches and undone stamps: tinybvh_bench_optimize (bench/).
 	const float fraction = extreme ? 0.25f : 0.15f;
 	for (uint32_t round = 0; round < iterations; round++)
 	{
