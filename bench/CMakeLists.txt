@@ -35,6 +35,18 @@ else()
   message(STATUS "tinybvh: Embree 3 not found (find_package(embree 3 CONFIG)), skipping tinybvh_bench")
 endif()
 
+# ---- tinybvh_bench_optimize: what Optimize gains on Build and BuildHQ trees (no Embree needed) ------
+# Built twice: with the header's bins, and with TINYBVH_TOP_BINS=8 (the classic 8-bin binned SAH at
+# every level), since the binned builder's bins are a compile-time choice of the implementation.
+foreach(_opt tinybvh_bench_optimize tinybvh_bench_optimize_bins8)
+  add_executable(${_opt} bench_optimize.cpp)
+  target_link_libraries(${_opt} PRIVATE tinybvh::tinybvh tbx_common tinybvh_isa tinybvh_shared Threads::Threads)
+  target_compile_options(${_opt} PRIVATE "$<IF:$<CXX_COMPILER_ID:MSVC>,/W4,-Wall;-Wextra>")
+  add_test(NAME ${_opt}_quick COMMAND ${_opt} --quick)
+  set_tests_properties(${_opt}_quick PROPERTIES LABELS "bench" TIMEOUT 120)
+endforeach()
+target_compile_definitions(tinybvh_bench_optimize_bins8 PRIVATE TINYBVH_TOP_BINS=8)
+
 # ---- tinybvh_bench_ab: this tiny_bvh.h against a baseline version, in one program -----------------
 # Off unless TINYBVH_AB_BASELINE names a directory holding the baseline tiny_bvh.h (scripts/ab.sh
 # puts one from git there). Each version is compiled once, its namespace renamed (bench_ab_variant.cpp).
