@@ -453,6 +453,51 @@ TEST( Memory, WideConversionFailureIsReportedAndRaysMiss )
 	WideConversionFailures<tinybvh::BVH4_CPU>( "BVH4_CPU" );
 }
 
+// A TLAS traverses a second copy of its nodes (pairs) when it could allocate one; when not, it
+// traverses its BVH nodes, reports nothing (the pairs are optional) and finds the same hits.
+TEST( Memory, TLASWithoutItsPairsTracesTheSame )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	BVH blas;
+	blas.Build( bunny.tris.data(), bunny.triCount );
+	tinybvh::BVHBase* list[1] = { &blas };
+	const float step = 1.2f * tinybvh::tinybvh_length( bunny.bmax - bunny.bmin );
+	std::vector<tinybvh::BLASInstance> inst( 25 );
+	std::vector<float> flat;  // the instances' triangles, for the rays
+	for (uint32_t i = 0; i < 25; i++)
+	{
+		inst[i].transform[3] = step * ( i % 5 ), inst[i].transform[11] = step * ( i / 5 );
+		for (const tinybvh::bvhvec4& v : bunny.tris) flat.insert( flat.end(), { v.x + inst[i].transform[3], v.y, v.z + inst[i].transform[11], 0 } );
+	}
+	const size_t tris = flat.size() / 12;
+	const std::vector<tbt::ORay> rays = tbt::MakeSceneRays( flat.data(), tris, tbt::BoundsOf( flat.data(), tris ), 4000, 17 );
+	BVH reference;
+	reference.Build( inst.data(), 25, list, 1 );
+	const std::vector<tbt::LibHit> expected = tbt::TraceClosest( reference, rays );
+	ASSERT_GT( HitCount( expected ), rays.size() / 20 );
+	CountingAllocator a;
+	size_t buildAllocs = 0;
+	{
+		BVH tlas( a.Context() );
+		tlas.Build( inst.data(), 25, list, 1 );
+		buildAllocs = a.allocs;
+	}
+	ASSERT_GT( buildAllocs, 1u );
+	BVH tlas( a.Context() );
+	a.FailAfter( (long)buildAllocs - 1 );  // the last one: the pairs
+	tlas.Build( inst.data(), 25, list, 1 );
+	a.FailAfter( -1 );
+	EXPECT_EQ( a.failed, 1u );
+	EXPECT_STREQ( tlas.LastError(), "" ) << "a TLAS without its pairs is still whole";
+	const std::vector<tbt::LibHit> got = tbt::TraceClosest( tlas, rays );
+	size_t differ = 0;
+	for (size_t i = 0; i < rays.size(); i++)
+		differ += got[i].hit != expected[i].hit || ( got[i].hit && got[i].t != expected[i].t );  // (the same t: a shared edge may give either triangle)
+	EXPECT_EQ( differ, 0u );
+	for (size_t i = 0; i < rays.size(); i += 7)
+		EXPECT_EQ( tlas.IsOccluded( tbt::ToRay( rays[i] ) ), reference.IsOccluded( tbt::ToRay( rays[i] ) ) ) << "ray " << i;
+}
+
 TEST( Memory, NothingButTheContextAllocates )
 {
 	TBT_LOAD_SCENE( lego, "legocar" );

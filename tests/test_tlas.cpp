@@ -205,6 +205,47 @@ TEST( TLAS, MatchesFlattenedBVH )
 	}
 }
 
+// The TLAS traverses a second copy of its nodes (pairs, [tlas]) that every change of the nodes must
+// remake: copies, moves, repacks, leaf operations and Optimize keep the oracle's hits.
+TEST( TLAS, CopiesAndNodeChangesKeepHits )
+{
+	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
+	OneBLAS one( bunny.tris, 40, 71, 6 );
+	const std::vector<tbt::ORay> rays = WorldRays( one.scene.flat, RayCount( 6000 ), 72 );
+	BVH tlas;
+	tlas.Build( one.scene.inst.data(), 40, one.list, 1 );
+	ASSERT_STREQ( tlas.LastError(), "" );
+	{
+		SCOPED_TRACE( "built" );
+		CompareWithFlattened( tlas, one.scene, rays );
+	}
+	{
+		SCOPED_TRACE( "copy-constructed, then the original rebuilt from fewer instances" );
+		BVH copy( tlas );
+		BVH other;
+		other.Build( one.scene.inst.data(), 3, one.list, 1 );
+		copy = other;  // copy-assigned over a TLAS
+		copy = tlas;
+		CompareWithFlattened( copy, one.scene, rays );
+		BVH moved( static_cast<BVH&&>( copy ) );
+		CompareWithFlattened( moved, one.scene, rays );
+		other = static_cast<BVH&&>( moved );
+		CompareWithFlattened( other, one.scene, rays );
+	}
+	for (int op = 0; op < 3; op++)
+	{
+		const char* names[3] = { "Compact", "CombineLeafs", "Optimize" };
+		SCOPED_TRACE( names[op] );
+		BVH t( tlas );
+		const bool ok = op == 0 ? t.Compact() : op == 1 ? t.CombineLeafs() : t.Optimize();
+		ASSERT_TRUE( ok ) << t.LastError();
+		EXPECT_TRUE( t.isTLAS() );
+		std::string why;
+		EXPECT_TRUE( t.Validate( &why ) ) << why;
+		CompareWithFlattened( t, one.scene, rays );
+	}
+}
+
 TEST( TLAS, EveryBLASLayoutAndInstanceIndex )
 {
 	TBT_LOAD_SCENE( bunny, "bunny_lowres" );
