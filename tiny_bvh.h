@@ -52,7 +52,8 @@ graphics, audio and physics. C++17, no dependencies beyond the standard library.
     [trav.soa]      BVH_SoA::Intersect / IsOccluded (its leaves are blocks of [trav.wide])
     [trav.gpu]      traversal of the GPU layouts, shared with the OpenCL kernels (kernels/), and
                     their CPU Intersect / IsOccluded that run the same code
-    [tlas]          TLAS build and traversal (float and double), the BLAS layout dispatch, IntersectSphere
+    [tlas]          TLAS build and traversal (float and double; the TLAS's pair nodes), the BLAS layout
+                    dispatch, IntersectSphere
     [tlas.gpu]      TLAS_GPU: BLASes packed into one block buffer, the TLAS over GPUInstances, CPU reference
     [stats]         SAHCost, EPOCost, NodeCount, LeafCount, PrimCount, Validate
     [io]            Save / Load: the versioned binary file format
@@ -585,7 +586,10 @@ public:
 	/// TLAS over instances of the BLASes in blasList ([tlas]): calls instances[i].Update, then the
 	/// binned record builder of BuildAVX (full sweep with useFullSweep) over the world boxes, pricing
 	/// an instance as a BLAS traversal: one instance per leaf, unless instances share a box. Both
-	/// arrays stay borrowed until the next Build.
+	/// arrays stay borrowed until the next Build. The TLAS also keeps its nodes in BVH_SoA's pair form
+	/// (64 bytes per interior node), which its traversal reads; they are remade whenever the nodes
+	/// change through the API (Compact, CombineLeafs, Optimize, copies). After editing bvhNode by hand,
+	/// Build again.
 	void Build( BLASInstance* instances, uint32_t instCount, BVHBase** blasList, uint32_t blasCount );
 	/// True if any triangle comes within r of pos (closest-point distance <= r); triangles only.
 	bool IntersectSphere( const bvhvec3& pos, const float r ) const;
