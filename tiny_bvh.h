@@ -653,7 +653,8 @@ public:
 	/// Reinsertion (Bittner, Hapala, Havran 2013) alternating with treelet restructuring (Karras,
 	/// Aila 2013) through a BVH_Verbose and back, then CombineLeafs(); the result replaces the tree
 	/// only if its SAHCost() is lower. See BVH_Verbose::Optimize for the arguments. Single-threaded.
-	/// samurai_monastry: SAH 31.59 -> 25.58 (-19.0%) in ~0.3 s; BuildHQ's 25.92 -> 24.17 in ~0.5 s.
+	/// samurai_monastry (tinybvh_bench_optimize): Build's SAH 31.59 -> 25.58 (-19.0%) in 0.2-0.3 s, an
+	/// 8-bin binned tree's 33.45 -> 25.66 (-23.3%) in ~0.3 s, BuildHQ's 25.92 -> 24.17 in 0.3-0.4 s.
 	bool Optimize( uint32_t iterations = 25, bool extreme = false, OptimizeProgress progress = nullptr, void* userdata = nullptr );
 	/// Collapses every subtree that costs no less (SAH) than one leaf of at most maxPrims primitives.
 	bool CombineLeafs( uint32_t maxPrims = 16 );
