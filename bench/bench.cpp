@@ -386,13 +386,6 @@ std::string CpuModel()
 	return "unknown";
 }
 
-std::string LoadAverage()
-{
-	std::ifstream f( "/proc/loadavg" );
-	std::string a;
-	return ( f >> a ) ? a : "n/a";
-}
-
 std::string Compiler()
 {
 #if defined( __clang__ )
@@ -427,16 +420,13 @@ std::string IsaMacros()
 
 std::vector<std::pair<std::string, std::string>> Machine( const Options& opt, unsigned threads )
 {
-	char date[64];
-	const std::time_t now = std::time( nullptr );
-	std::strftime( date, sizeof( date ), "%Y-%m-%d %H:%M UTC", std::gmtime( &now ) );
 	char ver[32];
 	std::snprintf( ver, sizeof( ver ), "%d.%d.%d", TINY_BVH_VERSION_MAJOR, TINY_BVH_VERSION_MINOR, TINY_BVH_VERSION_SUB );
 	return {
-		{ "date", date }, { "tinybvh", ver }, { "embree", RTC_VERSION_STRING }, { "cpu", CpuModel() },
+		{ "date", tbx::UtcNow() }, { "tinybvh", ver }, { "embree", RTC_VERSION_STRING }, { "cpu", CpuModel() },
 		{ "isa", IsaMacros() }, { "hardware_threads", std::to_string( std::thread::hardware_concurrency() ) },
 		{ "threads", std::to_string( threads ) }, { "compiler", Compiler() }, { "build_type", TBX_BUILD_TYPE },
-		{ "cxx_flags", TBX_CXX_FLAGS }, { "isa_flags", TBX_ISA_FLAGS }, { "load_average_at_start", LoadAverage() },
+		{ "cxx_flags", TBX_CXX_FLAGS }, { "isa_flags", TBX_ISA_FLAGS }, { "load_average_at_start", tbx::LoadAverage() },
 		{ "repeat", std::to_string( opt.repeat ) },
 		{ "rays_per_view", std::to_string( opt.width ) + "x" + std::to_string( opt.height ) },
 		{ "command", opt.commandLine } };
@@ -849,7 +839,7 @@ void PrintScene( const SceneResult& r, const Options& opt, unsigned threads )
 	std::printf( "\n=== %s: %u triangles, bbox diagonal %.4g, %s scene, views:", r.label.c_str(), r.triCount, r.extent,
 		r.interior ? "interior" : "exterior" );
 	for (const View& v : r.views) std::printf( " %s", v.name.c_str() );
-	std::printf( ", %u RRS rays; load average now %s ===\n", r.rrsRays, LoadAverage().c_str() );
+	std::printf( ", %u RRS rays; load average now %s ===\n", r.rrsRays, tbx::LoadAverage().c_str() );
 	std::printf( "build: best of %d after a warm-up; x = speed relative to Embree HIGH (rtcCommitScene), > 1 faster.\n"
 		"quality: SAH, EPO and RRS by the bench's own code with tinybvh's formula (C_TRAV %g, C_INT %g); x = value\n"
 		"relative to Embree BuildBVH HIGH (binary, spatial splits), < 1 better. Layouts: conversion time from %s; Build+Refit: Refit() of the Build tree.\n",

@@ -12,17 +12,16 @@
 #include "tiny_bvh.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <ctime>
 #include <string>
 #include <vector>
 
 #include "mesh.h"
 #include "paths.h"
+#include "timer.h"
 
 using namespace tinybvh;
 
@@ -49,8 +48,6 @@ const char* kUsage =
 	"  --rays N           validation rays per tree (default 16384)\n"
 	"  --quick            the ctest mode: bunny_lowres, 1 run, 4096 rays\n"
 	"Exit codes: 0 fine, 1 validation failed, 2 bad usage or unreadable scene.\n";
-
-double WallSeconds() { return std::chrono::duration<double>( std::chrono::steady_clock::now().time_since_epoch() ).count(); }
 
 bool ParseArgs( int argc, char** argv, Options& o )
 {
@@ -124,13 +121,8 @@ int main( int argc, char** argv )
 {
 	Options opt;
 	if (!ParseArgs( argc, argv, opt )) { std::fprintf( stderr, "%s", kUsage ); return 2; }
-	const time_t now = std::time( nullptr );
-	char date[32];
-	std::strftime( date, sizeof( date ), "%Y-%m-%d %H:%M UTC", std::gmtime( &now ) );
-	double load = -1;
-	if (FILE* f = std::fopen( "/proc/loadavg", "r" )) { if (std::fscanf( f, "%lf", &load ) != 1) load = -1; std::fclose( f ); }
-	std::printf( "tinybvh_bench_optimize: %s, tinybvh %d.%d.%d, load average %.2f\n", date, TINY_BVH_VERSION_MAJOR,
-		TINY_BVH_VERSION_MINOR, TINY_BVH_VERSION_SUB, load );
+	std::printf( "tinybvh_bench_optimize: %s, tinybvh %d.%d.%d, load average %s\n", tbx::UtcNow().c_str(), TINY_BVH_VERSION_MAJOR,
+		TINY_BVH_VERSION_MINOR, TINY_BVH_VERSION_SUB, tbx::LoadAverage().c_str() );
 	std::printf( "binned builder (Build): BVHBINS %d, TINYBVH_TOP_BINS %d in nodes of more than %d primitives%s\n", BVHBINS,
 		TINYBVH_TOP_BINS, TINYBVH_TOP_BINS_ABOVE, TINYBVH_TOP_BINS == BVHBINS ? " (so the same bins at every level)" : "" );
 	std::printf( "Optimize( %u, %s ), C_TRAV %.0f, C_INT %.0f; time: 1 thread, median and best of %d\n\n", opt.iterations,
@@ -160,9 +152,9 @@ int main( int argc, char** argv )
 			for (int run = 0; run < opt.runs && why.empty(); run++)
 			{
 				optimised = start;  // every run optimises the same tree
-				const double t0 = WallSeconds();
+				const tbx::Timer timer;
 				const bool done = optimised.Optimize( opt.iterations, opt.extreme );
-				ms.push_back( ( WallSeconds() - t0 ) * 1e3 );
+				ms.push_back( timer.Millis() );
 				if (!done) why = std::string( "Optimize failed: " ) + optimised.LastError();
 			}
 			std::sort( ms.begin(), ms.end() );

@@ -21,6 +21,7 @@
 
 #include "mesh.h"
 #include "paths.h"
+#include "timer.h"
 
 using namespace tinybvh;
 
@@ -130,13 +131,8 @@ int main( int argc, char** argv )
 	const uint32_t triCount = mesh.triCount;
 	const bvhvec3 ext = mesh.bmax - mesh.bmin;
 	const float size = std::max( ext.x, std::max( ext.y, ext.z ) );
-	const time_t now = std::time( nullptr );
-	char date[32];
-	std::strftime( date, sizeof( date ), "%Y-%m-%d %H:%M UTC", std::gmtime( &now ) );
-	double load = -1;
-	if (FILE* f = std::fopen( "/proc/loadavg", "r" )) { if (std::fscanf( f, "%lf", &load ) != 1) load = -1; std::fclose( f ); }
-	std::printf( "tinybvh_bench_tlas: %s, tinybvh %d.%d.%d, Embree %d.%d.%d, load average %.2f\n", date, TINY_BVH_VERSION_MAJOR,
-		TINY_BVH_VERSION_MINOR, TINY_BVH_VERSION_SUB, RTC_VERSION_MAJOR, RTC_VERSION_MINOR, RTC_VERSION_PATCH, load );
+	std::printf( "tinybvh_bench_tlas: %s, tinybvh %d.%d.%d, Embree %d.%d.%d, load average %s\n", tbx::UtcNow().c_str(), TINY_BVH_VERSION_MAJOR,
+		TINY_BVH_VERSION_MINOR, TINY_BVH_VERSION_SUB, RTC_VERSION_MAJOR, RTC_VERSION_MINOR, RTC_VERSION_PATCH, tbx::LoadAverage().c_str() );
 	std::printf( "instanced mesh: %s, %u triangles\n\n", path.c_str(), triCount );
 
 	// ---- 1. TLAS build: n instances of one BLAS at random positions in a square, opt.threads threads.
