@@ -7273,6 +7273,28 @@ template <bool ANY_HIT> TINYBVH_INLINE bool LeafHit( const WideLeafBlock* b, con
 	}
 }
 
+// child[slot], read through a branch on slot: the address of the load is then the node's, not a
+// value computed from the box test, so where the branch predictor guesses the slot (coherent rays
+// take the same paths) the next node's fetch starts before this node's boxes are tested. A/B
+// against child[slot] (tinybvh_bench_ab, BuildHQ trees, bunny and samurai_monastry, 7 passes):
+// BVH8_CPU primary 1.09-1.18x, shadow 1.04-1.31x, diffuse 1.01-1.08x; BVH4_CPU 1.07-1.16x,
+// 1.18-1.28x, 1.06-1.11x. (Branch-free selects of the nearer of two children: 0.87-0.95x.)
+template <int W> TINYBVH_INLINE uint32_t SlotChild( const uint32_t* child, uint32_t slot )
+{
+#if defined( __GNUC__ ) || defined( __clang__ )
+	uint32_t r;  // the empty asm keeps the compiler from turning the switch back into child[slot]
+#define TINYBVH_SLOT( K ) r = child[K < W ? K : W - 1]; __asm__( "" : "+r"( r ) ); return r;
+	switch (slot)  // (slot < W; for W = 4 slots 4 .. 6 never come)
+	{
+	case 0: TINYBVH_SLOT( 0 ) case 1: TINYBVH_SLOT( 1 ) case 2: TINYBVH_SLOT( 2 ) case 3: TINYBVH_SLOT( 3 )
+	case 4: TINYBVH_SLOT( 4 ) case 5: TINYBVH_SLOT( 5 ) case 6: TINYBVH_SLOT( 6 ) default: TINYBVH_SLOT( W - 1 )
+	}
+#undef TINYBVH_SLOT
+#else
+	return child[slot];
+#endif
+}
+
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
 // blocks and returns true on a hit closer than tmax, which it lowers.
 template <bool ANY_HIT, int W, class LeafTest>
@@ -7341,16 +7363,18 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 			stack[sp] = { n.child[farC], dist[farC] };  // (a stale slot above the stack where there is none)
 			fetch( n.child[farC] );
 			sp += mask != 0;
-			node = n.child[nearC];
+			node = SlotChild<W>( n.child, nearC );
 			continue;
 		}
-		if (mask == 0) { node = n.child[c0]; continue; }  // any hit, one child: no stack
+		if (mask == 0) { node = SlotChild<W>( n.child, c0 ); continue; }  // any hit, one child: no stack
 		mask |= 1u << c0;  // three or more
 		// Any hit ends the query, so 3+ children are pushed unsorted: shadow rays 2-10% faster on BVH8_CPU
 		// (bench_wide, bunny and samurai_monastry). (Also unsorted for two: no gain. Of 3+, a leaf
 		// child first, or all leaves pushed last: 0-2% either way.)
 		if (ANY_HIT)
 		{
+			const uint32_t last = HighestBit( mask );  // taken next, the others pushed
+			mask &= ~( 1u << last );
 			do
 			{
 				const uint32_t i = LowestBit( mask );
@@ -7358,21 +7382,25 @@ inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, f
 				stack[sp++] = { n.child[i], dist[i] };
 				fetch( n.child[i] );
 			} while (mask);
-			node = stack[--sp].node;
+			node = SlotChild<W>( n.child, last );
 			continue;
 		}
 		const uint32_t base = sp;  // more: sort them onto the stack, farthest deepest, take the nearest
+		uint32_t nearest = 0;
+		float nearestDist = kMiss;  // (+inf: the first child is always taken)
 		do
 		{
 			const uint32_t i = LowestBit( mask );
 			mask &= mask - 1;
 			const float d = dist[i];
+			if (d <= nearestDist) nearestDist = d, nearest = i;  // the one the sort puts on top
 			uint32_t j = sp++;
 			while (j > base && stack[j - 1].dist < d) stack[j] = stack[j - 1], j--;
 			stack[j] = { n.child[i], d };
 			fetch( n.child[i] );
 		} while (mask);
-		node = stack[--sp].node;
+		sp--;
+		node = SlotChild<W>( n.child, nearest );
 	}
 	return steps;
 }
