@@ -5556,14 +5556,21 @@ template <class V> TINYBVH_INLINE uint32_t OctantOf( const V& rD )
 template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, const V& D, const V& rD, RayQueryT<R>& q )
 {
 	// Watertight ray/triangle test setup (Woop, Benthin, Wald 2013, "Watertight Ray/Triangle Intersection").
-	// Selects rather than branches: the signs of incoherent rays are unpredictable (a branch here
-	// cost BVH8_CPU 7% on diffuse rays).
+	// No branches: the dominant axis and the signs of incoherent rays are unpredictable. (With
+	// selects in the source GCC still branched on kz and on the sign; without those branches,
+	// tinybvh_bench_ab on bunny and samurai_monastry: BVH8_CPU and BVH4_CPU diffuse rays 1.04-1.13x,
+	// primary 1.00x, shadow 0.98-0.99x.)
 	const R ax = std::fabs( D.x ), ay = std::fabs( D.y ), az = std::fabs( D.z );
-	const uint32_t kz = ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 );
-	const uint32_t kx = kz == 2 ? 0 : kz + 1, ky = kx == 2 ? 0 : kx + 1;
-	const bool flip = Axis( D, kz ) < 0;  // keep the winding, as the paper does
-	q.kz = kz, q.kx = flip ? ky : kx, q.ky = flip ? kx : ky;
-	q.sz = Axis( rD, q.kz ), q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
+	const uint32_t gxy = ax > ay, gxz = ax > az, gyz = ay > az;
+	uint32_t kz = 2 - 2 * ( gxy & gxz ) - ( ( gxy ^ 1 ) & gyz );  // ax > ay ? ( ax > az ? 0 : 2 ) : ( ay > az ? 1 : 2 )
+#if defined( __GNUC__ ) || defined( __clang__ )
+	__asm__( "" : "+r"( kz ) );  // an opaque value: the compiler would branch on it again
+#endif
+	const uint32_t kx = ( 9u >> ( 2 * kz ) ) & 3, ky = ( 9u >> ( 2 * kx ) ) & 3;  // the next axis: 0 -> 1 -> 2 -> 0
+	q.sz = Axis( rD, kz );  // rD = 1 / D: the sign of D[kz] (never 0: the largest component)
+	const uint32_t flip = 0u - (uint32_t)std::signbit( q.sz );  // D[kz] < 0: keep the winding, as the paper does
+	q.kz = kz, q.kx = kx ^ ( ( kx ^ ky ) & flip ), q.ky = ky ^ ( ( kx ^ ky ) & flip );
+	q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
 	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
 }
 
