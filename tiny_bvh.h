@@ -7285,13 +7285,20 @@ template <bool ANY_HIT> TINYBVH_INLINE bool LeafHit( const WideLeafBlock* b, con
 // take the same paths) the next node's fetch starts before this node's boxes are tested. A/B
 // against child[slot] (tinybvh_bench_ab, BuildHQ trees, bunny and samurai_monastry, 7 passes):
 // BVH8_CPU primary 1.09-1.18x, shadow 1.04-1.31x, diffuse 1.01-1.08x; BVH4_CPU 1.07-1.16x,
-// 1.18-1.28x, 1.06-1.11x. (Branch-free selects of the nearer of two children: 0.87-0.95x.)
+// 1.18-1.28x, 1.06-1.11x. (Branch-free selects of the nearer of two children: 0.87-0.95x.) In a
+// slow phase of this VM (about 0.6x its usual speed, the cause unknown) the gain shrinks:
+// against the same baseline BVH8_CPU bunny 0.95-1.03x, samurai_monastry 1.00-1.15x.
 template <int W> TINYBVH_INLINE uint32_t SlotChild( const uint32_t* child, uint32_t slot )
 {
 #if defined( __GNUC__ ) || defined( __clang__ )
-	uint32_t r;  // the empty asm keeps the compiler from turning the switch back into child[slot]
-#define TINYBVH_SLOT( K ) r = child[K < W ? K : W - 1]; __asm__( "" : "+r"( r ) ); return r;
-	switch (slot)  // (slot < W; for W = 4 slots 4 .. 6 never come)
+	uint32_t r;  // the empty asm keeps the compiler from turning the branches back into child[slot]
+#define TINYBVH_SLOT( K ) { r = child[K < W ? K : W - 1]; __asm__( "" : "+r"( r ) ); return r; }
+	if constexpr (W == 4)  // two conditional branches: BVH4_CPU 1.03-1.07x a switch (which BVH8_CPU keeps)
+	{
+		if (slot & 2) { if (slot & 1) TINYBVH_SLOT( 3 ) else TINYBVH_SLOT( 2 ) }
+		else { if (slot & 1) TINYBVH_SLOT( 1 ) else TINYBVH_SLOT( 0 ) }
+	}
+	switch (slot)
 	{
 	case 0: TINYBVH_SLOT( 0 ) case 1: TINYBVH_SLOT( 1 ) case 2: TINYBVH_SLOT( 2 ) case 3: TINYBVH_SLOT( 3 )
 	case 4: TINYBVH_SLOT( 4 ) case 5: TINYBVH_SLOT( 5 ) case 6: TINYBVH_SLOT( 6 ) default: TINYBVH_SLOT( W - 1 )
