@@ -7310,9 +7310,10 @@ template <int W> TINYBVH_INLINE uint32_t SlotChild( const uint32_t* child, uint3
 }
 
 // The wide loop, closest (ANY_HIT false) or any hit. leaf( firstBlock, tmax ) tests a leaf's
-// blocks and returns true on a hit closer than tmax, which it lowers.
+// blocks and returns true on a hit closer than tmax, which it lowers. Forced inline (GCC stopped
+// inlining it into Intersect / IsOccluded once SlotChild made it longer): 1.02-1.15x.
 template <bool ANY_HIT, int W, class LeafTest>
-inline int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, float& tmaxRef, LeafTest&& leaf, bool& found )
+TINYBVH_INLINE int32_t TraverseWide( const WideCPU<W>& tree, const WideQuery<W>& wRef, float& tmaxRef, LeafTest&& leaf, bool& found )
 {
 	typedef WideCPU<W> T;
 	// Local copies: kept in registers (through the references they would be reloaded after every
