@@ -5567,10 +5567,11 @@ template <class R, class V> TINYBVH_INLINE void FillTriangleQueryT( const V& O, 
 	__asm__( "" : "+r"( kz ) );  // an opaque value: the compiler would branch on it again
 #endif
 	const uint32_t kx = ( 9u >> ( 2 * kz ) ) & 3, ky = ( 9u >> ( 2 * kx ) ) & 3;  // the next axis: 0 -> 1 -> 2 -> 0
-	q.sz = Axis( rD, kz );  // rD = 1 / D: the sign of D[kz] (never 0: the largest component)
+	q.sz = Axis( rD, kz );  // rD = 1 / D (the same division), with the sign of D[kz] (never 0: the largest)
 	const uint32_t flip = 0u - (uint32_t)std::signbit( q.sz );  // D[kz] < 0: keep the winding, as the paper does
-	q.kz = kz, q.kx = kx ^ ( ( kx ^ ky ) & flip ), q.ky = ky ^ ( ( kx ^ ky ) & flip );
-	q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;  // rD = 1 / D, the same division
+	const uint32_t swap = ( kx ^ ky ) & flip;
+	q.kz = kz, q.kx = kx ^ swap, q.ky = ky ^ swap;
+	q.sx = Axis( D, q.kx ) * q.sz, q.sy = Axis( D, q.ky ) * q.sz;
 	q.okx = Axis( O, q.kx ), q.oky = Axis( O, q.ky ), q.okz = Axis( O, q.kz );
 }
 
@@ -7292,16 +7293,20 @@ template <int W> TINYBVH_INLINE uint32_t SlotChild( const uint32_t* child, uint3
 {
 #if defined( __GNUC__ ) || defined( __clang__ )
 	uint32_t r;  // the empty asm keeps the compiler from turning the branches back into child[slot]
-#define TINYBVH_SLOT( K ) { r = child[K < W ? K : W - 1]; __asm__( "" : "+r"( r ) ); return r; }
+#define TINYBVH_SLOT( K ) { r = child[K]; __asm__( "" : "+r"( r ) ); return r; }
 	if constexpr (W == 4)  // two conditional branches: BVH4_CPU 1.03-1.07x a switch (which BVH8_CPU keeps)
 	{
 		if (slot & 2) { if (slot & 1) TINYBVH_SLOT( 3 ) else TINYBVH_SLOT( 2 ) }
 		else { if (slot & 1) TINYBVH_SLOT( 1 ) else TINYBVH_SLOT( 0 ) }
 	}
-	switch (slot)
+	else
 	{
-	case 0: TINYBVH_SLOT( 0 ) case 1: TINYBVH_SLOT( 1 ) case 2: TINYBVH_SLOT( 2 ) case 3: TINYBVH_SLOT( 3 )
-	case 4: TINYBVH_SLOT( 4 ) case 5: TINYBVH_SLOT( 5 ) case 6: TINYBVH_SLOT( 6 ) default: TINYBVH_SLOT( W - 1 )
+		static_assert( W == 8, "SlotChild: W is 4 or 8" );
+		switch (slot)
+		{
+		case 0: TINYBVH_SLOT( 0 ) case 1: TINYBVH_SLOT( 1 ) case 2: TINYBVH_SLOT( 2 ) case 3: TINYBVH_SLOT( 3 )
+		case 4: TINYBVH_SLOT( 4 ) case 5: TINYBVH_SLOT( 5 ) case 6: TINYBVH_SLOT( 6 ) default: TINYBVH_SLOT( 7 )
+		}
 	}
 #undef TINYBVH_SLOT
 #else
